@@ -124,6 +124,13 @@ pub struct Diagnostics {
     pub d_min: [f64; MAX_CONTROL_POINTS],
     /// Risk `f` (21) of each control point.
     pub risk: [f64; MAX_CONTROL_POINTS],
+    /// World position of each control point.
+    pub control_point: [Vector3<f64>; MAX_CONTROL_POINTS],
+    /// The nearest obstacle point of each control point (None when nothing is within ρ or no
+    /// fresh depth).
+    pub nearest: [Option<Vector3<f64>>; MAX_CONTROL_POINTS],
+    /// The end-effector's repulsion velocity `v(p_ee) ū_mean` of (10)/(13) (m/s).
+    pub ee_repulsion: Vector3<f64>,
     /// Number of joints.
     pub n: usize,
     /// Per joint, the bound scaling `1 − f` (the smaller of both directions).
@@ -183,6 +190,9 @@ impl Default for Diagnostics {
             n_points: 0,
             d_min: [f64::INFINITY; MAX_CONTROL_POINTS],
             risk: [0.0; MAX_CONTROL_POINTS],
+            control_point: [Vector3::zeros(); MAX_CONTROL_POINTS],
+            nearest: [None; MAX_CONTROL_POINTS],
+            ee_repulsion: Vector3::zeros(),
             n: 0,
             scale: [1.0; MAX_DOF],
             v_lower: [0.0; MAX_DOF],

@@ -467,11 +467,16 @@ impl Controller {
         d.pointing_error = pointing.map(|p| p.error);
         d.theta_d = self.theta_d;
         d.ee_reaction = rep_magnitude;
+        d.ee_repulsion = rep;
         d.speed = self.speed;
         d.n_points = self.distances.len();
         for (i, pd) in self.distances.iter().enumerate() {
             d.d_min[i] = if depth_ok { pd.d_min.unwrap_or(f64::INFINITY) } else { f64::NAN };
             d.risk[i] = pd.risk;
+            d.nearest[i] = pd.nearest.filter(|_| depth_ok);
+        }
+        for (i, cp) in self.kin.control_points().iter().enumerate().take(MAX_CONTROL_POINTS) {
+            d.control_point[i] = cp.p_world;
         }
         d.n = n;
         for j in 0..n {
