@@ -141,18 +141,26 @@ pub(crate) fn scan<const L: usize, const FRUSTUM: bool>(
     // `a_z ≥ skip` ⇒ `a_z² > reach2` with margin for rounding.
     let skip = q.reach2.sqrt() * 1.001 + 1e-6;
     let tiles_x = stride / ROW_ALIGN;
-    for v in win.v0..=win.v1 {
-        let ky = (t.ky_c[v], t.ky_lo[v], t.ky_hi[v]);
-        let row = &depth[v * stride..][..stride];
-        let tile_row = tiles.map(|m| &m[v / TILE_ROWS * tiles_x..][..tiles_x]);
-        for u0 in (win.u0..win.u1).step_by(ROW_ALIGN) {
-            if tile_row.is_some_and(|m| m[u0 / ROW_ALIGN] - q.dc > skip) {
+    // Tile by tile (each tile's bound is tested once), the rows of a tile, then its lanes.
+    for tv in win.v0 / TILE_ROWS..=win.v1 / TILE_ROWS {
+        let rows = (tv * TILE_ROWS).max(win.v0)..=(tv * TILE_ROWS + TILE_ROWS - 1).min(win.v1);
+        let tile_row = tiles.map(|m| &m[tv * tiles_x..][..tiles_x]);
+        let mut u0 = win.u0;
+        while u0 < win.u1 {
+            let tile = u0;
+            u0 += ROW_ALIGN;
+            if tile_row.is_some_and(|m| m[tile / ROW_ALIGN] - q.dc > skip) {
                 continue;
             }
-            for u in (u0..u0 + ROW_ALIGN).step_by(L) {
-                let r = u..u + L;
-                let k = (&t.kx_c[r.clone()], &t.kx_lo[r.clone()], &t.kx_hi[r.clone()]);
-                chunk::<L, FRUSTUM>(&row[r], k, ky, (v * stride + u) as u32, q, &mut acc);
+            for v in rows.clone() {
+                let ky = (t.ky_c[v], t.ky_lo[v], t.ky_hi[v]);
+                let row = &depth[v * stride + tile..][..ROW_ALIGN];
+                let base = v * stride + tile;
+                for (c, px) in row.chunks_exact(L).enumerate() {
+                    let r = tile + c * L..tile + (c + 1) * L;
+                    let k = (&t.kx_c[r.clone()], &t.kx_lo[r.clone()], &t.kx_hi[r]);
+                    chunk::<L, FRUSTUM>(px, k, ky, (base + c * L) as u32, q, &mut acc);
+                }
             }
         }
     }

@@ -187,10 +187,30 @@ fn speckle_filter(p: &SpeckleParams, image: &mut DepthImage, scratch: &mut Depth
     }
     scratch.clone_from(image);
     let (w, h, stride) = (image.width() as usize, image.height() as usize, image.stride());
-    image.modify(|dst| speckle_pass(p, scratch.as_slice(), dst, (w, h, stride)))
+    image.modify(|dst| {
+        #[cfg(target_arch = "x86_64")]
+        if crate::Kernel::Avx2.is_supported() {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
+            return unsafe { speckle_pass_avx2(p, scratch.as_slice(), dst, (w, h, stride)) };
+        }
+        speckle_pass(p, scratch.as_slice(), dst, (w, h, stride))
+    })
+}
+
+/// [`speckle_pass`] compiled for AVX2 (the same bits: comparisons and counts only).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn speckle_pass_avx2(
+    p: &SpeckleParams,
+    src: &[f32],
+    dst: &mut [f32],
+    dims: (usize, usize, usize),
+) -> usize {
+    speckle_pass(p, src, dst, dims)
 }
 
 /// One pass of the filter from `src` into `dst` (same layout); returns the pixels removed.
+#[inline(always)]
 fn speckle_pass(
     p: &SpeckleParams,
     src: &[f32],

@@ -5,11 +5,11 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use tandem_depth::{Capsule, DepthImage, FrameProcessor, ProcessingParams};
 use tandem_model::{KinematicsData, forward_kinematics};
+use tandem_sim::Scenario;
 use tandem_sim::camera::SimCamera;
 use tandem_sim::geometry::Solid;
 use tandem_sim::rng::Rng;
 use tandem_sim::world::{World, shape_solid};
-use tandem_sim::{Scenario, sim::remove_robot};
 
 fn bench(c: &mut Criterion) {
     let scenario = Scenario::resolve("experiment-1").expect("shipped scenario");
@@ -44,8 +44,7 @@ fn bench(c: &mut Criterion) {
     c.bench_function("remove_robot_experiment_1", |b| {
         b.iter(|| {
             image.clone_from(&rendered);
-            remove_robot(&mut processor, cam.camera(), &params, &capsules, &mut image)
-                .expect("process")
+            processor.process(cam.camera(), &params, &capsules, &mut image).expect("process")
         })
     });
     let mut full = Vec::new();

@@ -33,7 +33,10 @@ pub struct SimCamera {
     static_truth: Vec<f32>,
     truth: Vec<f32>,
     noisy: Vec<f32>,
-    /// Standard normal samples drawn once; each pixel's noise picks one at random.
+    /// Per-pixel scratch: noise samples, projector columns.
+    scratch: Vec<f32>,
+    /// Standard normal samples drawn once (from the camera's noise seed); each pixel's noise
+    /// picks one at random.
     normals: Vec<f32>,
 }
 
@@ -79,11 +82,12 @@ impl SimCamera {
         ))
     }
 
-    /// A camera with a sensor model.
+    /// A camera with a sensor model (its table of noise samples from a fixed seed: see
+    /// [`SimCamera::seed_noise`]).
     pub fn new(camera: Camera, sensor: SensorModel) -> SimCamera {
         let Intrinsics { width, height, .. } = *camera.intrinsics();
         let n = (width * height) as usize;
-        SimCamera {
+        let mut sim = SimCamera {
             capsule_image: DepthImage::for_camera(&camera),
             camera,
             sensor,
@@ -91,7 +95,20 @@ impl SimCamera {
             static_truth: vec![f32::INFINITY; n],
             truth: vec![f32::INFINITY; n],
             noisy: vec![f32::INFINITY; n],
-            normals: Vec::new(),
+            scratch: vec![0.0; n],
+            normals: vec![0.0; NORMALS],
+        };
+        sim.seed_noise(0);
+        sim
+    }
+
+    /// Draws the table of normal samples the pixel noise picks from, from `seed`: copies of a
+    /// camera seeded alike (e.g. on several render threads) give the same frame for the same
+    /// per-frame random stream.
+    pub fn seed_noise(&mut self, seed: u64) {
+        let mut rng = Rng::new(seed);
+        for g in &mut self.normals {
+            *g = rng.gaussian() as f32;
         }
     }
 
@@ -108,6 +125,20 @@ impl SimCamera {
     /// The noiseless depth of the last render (row-major, `width × height`, +∞ = nothing).
     pub fn truth(&self) -> &[f32] {
         &self.truth
+    }
+
+    /// Exchanges the noiseless depth of the last render with `buffer` (of `width × height`
+    /// values; every render rewrites all of it), so that it can be kept without a copy.
+    pub fn swap_truth(&mut self, buffer: &mut Vec<f32>) -> Result<(), DepthError> {
+        if buffer.len() != self.truth.len() {
+            return Err(DepthError::LengthMismatch {
+                what: "truth buffer vs image size",
+                expected: self.truth.len(),
+                got: buffer.len(),
+            });
+        }
+        std::mem::swap(&mut self.truth, buffer);
+        Ok(())
     }
 
     /// Renders the solids that never move once; every [`SimCamera::render`] starts from them.
@@ -231,56 +262,102 @@ impl SimCamera {
     /// `u − f b / z`; scanning each row from the right, a pixel whose projector column is not
     /// left of every column seen so far is shadowed.
     fn shadows(&mut self, intr: &Intrinsics) {
-        let fb = intr.fx * self.sensor.baseline_m;
+        let fb = (intr.fx * self.sensor.baseline_m) as f32;
         if fb <= 0.0 {
             return;
         }
         let w = intr.width as usize;
+        let cols = &mut self.scratch[..w];
         for row in self.noisy.chunks_exact_mut(w) {
-            let mut min_col = f64::INFINITY;
+            with_simd(|| projector_columns(row, fb, cols));
+            let mut min_col = f32::INFINITY;
             for u in (0..w).rev() {
-                let z = row[u] as f64;
-                if !z.is_finite() {
+                // No reading (+∞): column u, never below a finite one to its right … but it
+                // must not shadow or be shadowed, so it is skipped.
+                if row[u] == f32::INFINITY {
                     continue;
                 }
-                let col = u as f64 - fb / z;
-                if col >= min_col {
+                if cols[u] >= min_col {
                     row[u] = f32::INFINITY;
                 } else {
-                    min_col = col;
+                    min_col = cols[u];
                 }
             }
         }
     }
 
-    /// Noise σ = k z² (normal samples from a table drawn once from `rng`, picked by 16 random
-    /// bits per pixel), disparity quantisation (disparity `f b / z` rounded to the step).
+    /// Noise σ = k z² (normal samples from the camera's table, picked by 16 random bits of
+    /// `rng` per pixel), disparity quantisation (disparity `f b / z` rounded to the step).
     fn defects(&mut self, rng: &mut Rng) {
-        if self.normals.is_empty() {
-            self.normals = (0..NORMALS).map(|_| rng.gaussian() as f32).collect();
+        let mask = NORMALS as u64 - 1;
+        for chunk in self.scratch.chunks_mut(4) {
+            let mut bits = rng.next_u64();
+            for g in chunk {
+                *g = self.normals[(bits & mask) as usize];
+                bits >>= 16;
+            }
         }
-        let k = self.sensor.noise_per_m2 as f32;
         let fb = (self.camera.intrinsics().fx * self.sensor.baseline_m.max(1e-3)) as f32;
-        let step = self.sensor.disparity_step_px as f32;
-        let mut bits = 0u64;
-        for (i, px) in self.noisy.iter_mut().enumerate() {
-            if i % 4 == 0 {
-                bits = rng.next_u64();
-            }
-            let g = self.normals[(bits & (NORMALS as u64 - 1)) as usize];
-            bits >>= 16;
-            let z = *px;
-            if !(z.is_finite() && z > 0.0) {
-                continue;
-            }
-            let mut zn = z + k * z * z * g;
-            if step > 0.0 && zn > 0.0 {
-                let d = (fb / zn / step + 0.5).floor() * step;
-                zn = if d > 0.0 { fb / d } else { f32::INFINITY };
-            }
-            *px = zn;
-        }
+        let defects = Defects {
+            k: self.sensor.noise_per_m2 as f32,
+            fb,
+            step: self.sensor.disparity_step_px as f32,
+        };
+        with_simd(|| apply_defects(&mut self.noisy, &self.scratch, &defects));
     }
+}
+
+/// The per-pixel defects' constants.
+struct Defects {
+    /// σ / z² \[1/m\].
+    k: f32,
+    /// Focal length × baseline \[px m\].
+    fb: f32,
+    /// Disparity step \[px\] (0: none).
+    step: f32,
+}
+
+/// `cols[u] = u − f b / z` of each pixel of `row`.
+#[inline(always)]
+fn projector_columns(row: &[f32], fb: f32, cols: &mut [f32]) {
+    for (u, (c, &z)) in cols.iter_mut().zip(row).enumerate() {
+        *c = u as f32 - fb / z;
+    }
+}
+
+/// Noise and quantisation of every pixel with a reading; `noise` holds one standard normal
+/// sample per pixel. Branch-free, so it vectorises.
+#[inline(always)]
+fn apply_defects(pixels: &mut [f32], noise: &[f32], d: &Defects) {
+    let quantise = d.step > 0.0;
+    let per_step = d.fb / d.step.max(f32::MIN_POSITIVE);
+    for (px, &g) in pixels.iter_mut().zip(noise) {
+        let z = *px;
+        let zn = z + d.k * z * z * g;
+        let disparity = (per_step / zn + 0.5).floor() * d.step;
+        let quantised = if disparity > 0.0 { d.fb / disparity } else { f32::INFINITY };
+        let out = if quantise && zn > 0.0 { quantised } else { zn };
+        *px = if z > 0.0 && z < f32::INFINITY { out } else { z };
+    }
+}
+
+/// Runs `f` compiled for AVX2 and FMA where the CPU has them (the pixel loops then vectorise
+/// eight wide), as it is elsewhere. The result is the same either way (no fused operations
+/// are introduced: Rust does not contract `a * b + c`).
+#[inline(always)]
+fn with_simd<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        /// # Safety
+        /// The CPU must have AVX2 and FMA.
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn wide<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        // SAFETY: both features were detected just above.
+        return unsafe { wide(f) };
+    }
+    f()
 }
 
 #[cfg(test)]

@@ -1,149 +1,283 @@
-//! One camera's frame pipeline — render, sensor defects, robot removal, speckle — split into
-//! horizontal bands that run on their own threads (scoped, one per band beside the caller's),
-//! then joined into the full frame the controller reads.
+//! Depth frames rendered beside the control loop: a pool of render threads, each holding the
+//! whole pipeline of every camera — render (robot included), sensor defects, robot removal,
+//! speckle — so that a frame launched at its capture time `t_c` (with the scene and the
+//! robot's configuration at `t_c`) is rendered while the loop runs the control cycles up to
+//! its delivery at `t_c + latency`, and several frames are in flight on several cores.
 //!
-//! Each band is a camera of its own: the same pose and focal lengths, `height` = the band's
-//! rows plus one row of overlap on each inner side, `c_y` shifted. The overlap rows give the
-//! speckle filter its true neighbours at the seams and are dropped when joining, so the result
-//! is the unsplit pipeline's except for the noise realisation (each band has its own random
-//! stream, seeded from the run's stream per frame). The band count is fixed ([`BANDS`]), not
-//! taken from the machine, so runs are the same everywhere.
+//! A frame depends only on its job (scene, robot, seed) and on its camera's fixed noise table,
+//! never on which thread renders it or when: runs repeat exactly for a seed on any machine.
+//! Buffers travel with the jobs and come back for reuse, so steady state does not allocate.
 
-use tandem_depth::{
-    Camera, Capsule, DepthError, DepthImage, FrameProcessor, Intrinsics, ProcessingParams,
-};
+use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use tandem_depth::{Camera, Capsule, DepthError, DepthImage, FrameProcessor, ProcessingParams};
 
 use crate::camera::SimCamera;
 use crate::geometry::Solid;
 use crate::rng::Rng;
 use crate::scenario::CameraSpec;
-use crate::sim::remove_robot;
 
-/// Horizontal bands per frame.
-pub const BANDS: usize = 2;
-
-struct Band {
-    /// First full-image row this band's image holds (overlap included).
-    first_row: usize,
-    /// Full-image rows `[keep0, keep1)` taken from this band.
-    keep: (usize, usize),
-    sim: SimCamera,
-    processor: FrameProcessor,
-    image: DepthImage,
+/// One frame: the job going out (scene and robot at the capture time, seed) and the result
+/// coming back (processed image, noiseless depth), in the same buffers.
+pub struct Frame {
+    /// Camera index (scenario order).
+    pub camera: usize,
+    /// Frame index of its camera (capture time = index / rate).
+    pub index: u64,
+    /// Capture time \[s\].
+    pub capture_time: f64,
+    /// Seed of the frame's noise.
+    pub seed: u64,
+    /// What the camera sees at the capture time: moving bodies and the robot (the static ones
+    /// are pre-rendered).
+    pub scene: Vec<Solid>,
+    /// The robot's capsules at the capture time (removed from the frame).
+    pub robot: Vec<Capsule>,
+    /// The whole world at the capture time (operator, obstacles), for the ground truth of the
+    /// frame's clearances; filled by the caller, untouched by the renderer.
+    pub world: Vec<Solid>,
+    /// The processed frame (robot and speckle removed).
+    pub image: DepthImage,
+    /// The noiseless rendered depth, row-major `width × height` (+∞ = nothing).
+    pub truth: Vec<f32>,
 }
 
-impl Band {
-    fn capture(
-        &mut self,
-        scene: &[Solid],
-        robot: &[Capsule],
-        params: &ProcessingParams,
-        seed: u64,
-    ) -> Result<(), DepthError> {
-        let mut rng = Rng::new(seed);
-        self.sim.render(scene, &mut rng, &mut self.image)?;
-        remove_robot(&mut self.processor, self.sim.camera(), params, robot, &mut self.image)
+impl Frame {
+    /// Empty buffers for a frame of `camera`.
+    pub fn for_camera(index: usize, camera: &Camera) -> Frame {
+        let intr = camera.intrinsics();
+        Frame {
+            camera: index,
+            index: 0,
+            capture_time: 0.0,
+            seed: 0,
+            scene: Vec::with_capacity(64),
+            robot: Vec::with_capacity(16),
+            world: Vec::with_capacity(64),
+            image: DepthImage::for_camera(camera),
+            truth: vec![f32::INFINITY; (intr.width * intr.height) as usize],
+        }
     }
 }
 
-/// The pipeline of one camera.
-pub struct FramePipeline {
-    camera: Camera,
-    bands: Vec<Band>,
-    metres: Vec<f32>,
-    frame: DepthImage,
+/// One camera's pipeline on one render thread.
+struct Pipeline {
+    sim: SimCamera,
+    processor: FrameProcessor,
 }
 
-impl FramePipeline {
-    /// A pipeline for a scenario camera; `static_solids` are rendered once.
-    pub fn new(spec: &CameraSpec, static_solids: &[Solid]) -> Result<FramePipeline, DepthError> {
-        let full = SimCamera::from_spec(spec)?;
-        let camera = full.camera().clone();
-        let intr = *camera.intrinsics();
-        let h = intr.height as usize;
-        let mut bands = Vec::with_capacity(BANDS);
-        for b in 0..BANDS {
-            let (k0, k1) = (h * b / BANDS, h * (b + 1) / BANDS);
-            let (r0, r1) = (k0.saturating_sub(1), (k1 + 1).min(h));
-            let band_intr =
-                Intrinsics { height: (r1 - r0) as u32, cy: intr.cy - r0 as f64, ..intr };
-            let band_cam = Camera::new(
-                band_intr,
-                *camera.range(),
-                *camera.r_cam_to_world().matrix(),
-                *camera.p_cam_in_world(),
-            )?;
-            let mut sim = SimCamera::new(band_cam.clone(), *full.sensor());
-            sim.set_static(static_solids)?;
-            bands.push(Band {
-                first_row: r0,
-                keep: (k0, k1),
-                processor: FrameProcessor::new(&band_cam),
-                image: DepthImage::for_camera(&band_cam),
-                sim,
-            });
+impl Pipeline {
+    fn capture(&mut self, frame: &mut Frame, params: &ProcessingParams) -> Result<(), DepthError> {
+        let mut rng = Rng::new(frame.seed);
+        self.sim.render(&frame.scene, &mut rng, &mut frame.image)?;
+        self.sim.swap_truth(&mut frame.truth)?;
+        self.processor.process(self.sim.camera(), params, &frame.robot, &mut frame.image)?;
+        Ok(())
+    }
+}
+
+type Done = (Frame, Result<(), DepthError>);
+
+/// The render threads.
+pub struct FrameFarm {
+    cameras: Vec<Camera>,
+    jobs: Option<Sender<Frame>>,
+    done: Receiver<Done>,
+    /// Frames rendered but not yet asked for (another camera's, or out of order).
+    finished: Vec<Done>,
+    threads: Vec<JoinHandle<()>>,
+    in_flight: usize,
+}
+
+/// Render threads: one per core, at least two (so a frame renders while the loop runs even on
+/// one core), at most four (more frames than that are never in flight).
+fn thread_count() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(2, 4)
+}
+
+impl FrameFarm {
+    /// Render threads for the scenario's cameras; `static_solids` are pre-rendered once per
+    /// camera and thread; `noise_seed` seeds every camera's noise table.
+    pub fn new(
+        specs: &[CameraSpec],
+        static_solids: &[Solid],
+        params: ProcessingParams,
+        noise_seed: u64,
+    ) -> Result<FrameFarm, DepthError> {
+        params.validate()?;
+        let build = || -> Result<Vec<Pipeline>, DepthError> {
+            specs
+                .iter()
+                .enumerate()
+                .map(|(i, spec)| {
+                    let mut sim = SimCamera::from_spec(spec)?;
+                    sim.seed_noise(frame_seed(noise_seed, i, u64::MAX));
+                    sim.set_static(static_solids)?;
+                    let processor = FrameProcessor::new(sim.camera());
+                    Ok(Pipeline { sim, processor })
+                })
+                .collect()
+        };
+        let first = build()?;
+        let cameras = first.iter().map(|p| p.sim.camera().clone()).collect();
+        let (job_tx, job_rx) = channel::<Frame>();
+        let job_rx = Arc::new(Mutex::new(job_rx));
+        let (done_tx, done) = channel::<Done>();
+        let mut threads = Vec::new();
+        let mut pipelines = Some(first);
+        for i in 0..if specs.is_empty() { 0 } else { thread_count() } {
+            let mut cams = match pipelines.take() {
+                Some(p) => p,
+                None => build()?,
+            };
+            let (rx, tx) = (job_rx.clone(), done_tx.clone());
+            let thread = std::thread::Builder::new()
+                .name(format!("tandem-render-{i}"))
+                .spawn(move || {
+                    loop {
+                        // The lock is held only to take the next job.
+                        let job = rx.lock().map_err(|_| ()).and_then(|r| r.recv().map_err(|_| ()));
+                        let Ok(mut frame) = job else { return };
+                        let result = cams[frame.camera].capture(&mut frame, &params);
+                        if tx.send((frame, result)).is_err() {
+                            return;
+                        }
+                    }
+                })
+                .map_err(|_| DepthError::InvalidGeometry("cannot start a render thread"))?;
+            threads.push(thread);
         }
-        Ok(FramePipeline {
-            metres: vec![f32::INFINITY; (intr.width * intr.height) as usize],
-            frame: DepthImage::for_camera(&camera),
-            camera,
-            bands,
+        Ok(FrameFarm {
+            cameras,
+            jobs: Some(job_tx),
+            done,
+            finished: Vec::new(),
+            threads,
+            in_flight: 0,
         })
     }
 
-    /// The (full) calibrated camera.
-    pub fn camera(&self) -> &Camera {
-        &self.camera
+    /// The calibrated cameras (scenario order).
+    pub fn cameras(&self) -> &[Camera] {
+        &self.cameras
     }
 
-    /// The last processed frame.
-    pub fn frame(&self) -> &DepthImage {
-        &self.frame
-    }
-
-    /// Renders `scene` (robot included), removes `robot` and speckle, and joins the bands into
-    /// [`FramePipeline::frame`].
-    pub fn capture(
-        &mut self,
-        scene: &[Solid],
-        robot: &[Capsule],
-        params: &ProcessingParams,
-        rng: &mut Rng,
-    ) -> Result<(), DepthError> {
-        let seeds: Vec<u64> = (0..self.bands.len()).map(|_| rng.next_u64()).collect();
-        let (first, rest) = self.bands.split_first_mut().expect("at least one band");
-        let results: Vec<Result<(), DepthError>> = std::thread::scope(|s| {
-            let handles: Vec<_> = rest
-                .iter_mut()
-                .zip(&seeds[1..])
-                .map(|(band, &seed)| s.spawn(move || band.capture(scene, robot, params, seed)))
-                .collect();
-            let mut out = vec![first.capture(scene, robot, params, seeds[0])];
-            out.extend(handles.into_iter().map(|h| {
-                h.join().unwrap_or(Err(DepthError::InvalidGeometry("frame band thread panicked")))
-            }));
-            out
-        });
-        results.into_iter().collect::<Result<(), DepthError>>()?;
-        let w = self.camera.intrinsics().width as usize;
-        for band in &self.bands {
-            for row in band.keep.0..band.keep.1 {
-                let v = (row - band.first_row) as u32;
-                let dst = &mut self.metres[row * w..(row + 1) * w];
-                for (u, d) in dst.iter_mut().enumerate() {
-                    *d = band.image.get(u as u32, v).unwrap_or(f32::INFINITY);
-                }
-            }
+    /// Starts rendering `frame` (its `camera`, `index`, `seed`, `scene` and `robot` filled in).
+    pub fn launch(&mut self, frame: Frame) -> Result<(), DepthError> {
+        if frame.camera >= self.cameras.len() {
+            return Err(DepthError::InvalidGeometry("frame of an unknown camera"));
         }
-        self.frame.load_metres(&self.metres, self.camera.range())
+        self.jobs
+            .as_ref()
+            .and_then(|j| j.send(frame).ok())
+            .ok_or(DepthError::InvalidGeometry("the render threads have stopped"))?;
+        self.in_flight += 1;
+        Ok(())
     }
 
-    /// The noiseless rendered depth of full-image pixel `(u, v)` in the last frame (+∞ none).
-    pub fn truth(&self, u: usize, v: usize) -> f32 {
-        let w = self.camera.intrinsics().width as usize;
-        self.bands
-            .iter()
-            .find(|b| (b.keep.0..b.keep.1).contains(&v))
-            .map_or(f32::INFINITY, |b| b.sim.truth()[(v - b.first_row) * w + u])
+    /// Waits for frame `index` of `camera` (launched before) and returns it.
+    pub fn collect(&mut self, camera: usize, index: u64) -> Result<Frame, DepthError> {
+        loop {
+            if let Some(k) =
+                self.finished.iter().position(|(f, _)| f.camera == camera && f.index == index)
+            {
+                let (frame, result) = self.finished.swap_remove(k);
+                self.in_flight -= 1;
+                return result.map(|()| frame);
+            }
+            if self.in_flight == self.finished.len() {
+                return Err(DepthError::InvalidGeometry("frame collected but never launched"));
+            }
+            let done = self
+                .done
+                .recv()
+                .map_err(|_| DepthError::InvalidGeometry("a render thread stopped"))?;
+            self.finished.push(done);
+        }
+    }
+}
+
+impl Drop for FrameFarm {
+    fn drop(&mut self) {
+        self.jobs = None;
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The seed of frame `index` of `camera` in a run seeded `seed` (SplitMix64 of the three).
+pub fn frame_seed(seed: u64, camera: usize, index: u64) -> u64 {
+    let mut z = seed
+        ^ (camera as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
+        ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn spec() -> CameraSpec {
+        toml::from_str("position = [2.0, 0.0, 0.8]\nlook_at = [0.0, 0.0, 0.5]").unwrap()
+    }
+
+    fn job(farm: &FrameFarm, index: u64, seed: u64) -> Frame {
+        let mut f = Frame::for_camera(0, &farm.cameras()[0]);
+        f.index = index;
+        f.seed = seed;
+        f.scene.push(Solid::sphere(Vector3::new(0.3, 0.0, 0.5), 0.2));
+        f.scene.push(Solid::Capsule {
+            a: Vector3::new(0.0, 0.3, 0.2),
+            b: Vector3::new(0.0, 0.3, 0.9),
+            radius: 0.06,
+        });
+        f.robot.push(Capsule {
+            a: Vector3::new(0.0, 0.3, 0.2),
+            b: Vector3::new(0.0, 0.3, 0.9),
+            radius: 0.06,
+        });
+        f
+    }
+
+    #[test]
+    fn a_frame_is_the_same_whichever_thread_renders_it_and_in_any_order() {
+        let mut farm = FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7).unwrap();
+        // Eight frames in flight at once, collected in reverse order; then frame 3 again alone.
+        for i in 0..8 {
+            farm.launch(job(&farm, i, frame_seed(1, 0, i))).unwrap();
+        }
+        let frames: Vec<Frame> = (0..8).rev().map(|i| farm.collect(0, i).unwrap()).collect();
+        farm.launch(job(&farm, 3, frame_seed(1, 0, 3))).unwrap();
+        let again = farm.collect(0, 3).unwrap();
+        let third = &frames[4];
+        assert_eq!(third.index, 3);
+        assert_eq!(third.image, again.image);
+        assert_eq!(third.truth, again.truth);
+        // A reading of the ball survives; the robot's capsule is removed; noise differs
+        // between frames (other seeds).
+        assert!(third.image.valid_count() > 1000);
+        assert_ne!(frames[0].image, frames[1].image);
+        let cam = &farm.cameras()[0];
+        let (u, v) = cam.intrinsics().project(&cam.world_to_cam(&Vector3::new(0.0, 0.3, 0.55)));
+        assert!(third.truth[v.round() as usize * 640 + u.round() as usize].is_finite());
+        assert_eq!(third.image.get(u.round() as u32, v.round() as u32), None);
+    }
+
+    #[test]
+    fn a_frame_never_launched_is_an_error_not_a_hang() {
+        let mut farm = FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7).unwrap();
+        assert!(farm.collect(0, 0).is_err());
+        farm.launch(job(&farm, 0, 1)).unwrap();
+        assert!(farm.collect(0, 1).is_err());
+        assert!(farm.collect(0, 0).is_ok());
+        let mut bad = job(&farm, 0, 1);
+        bad.camera = 3;
+        assert!(farm.launch(bad).is_err());
     }
 }

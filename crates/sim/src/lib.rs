@@ -3,14 +3,14 @@
 //!
 //! Shaped like the rest of Tandem (spec `style.md`): an immutable description
 //! ([`World`], built from a [`Scenario`] file), the components' state, and one loop
-//! ([`run`]) that, every control period, delivers the sensors' data that is due, steps the
+//! ([`Simulation`], run to the end by [`run`]) that, every control period, delivers the sensors' data that is due, steps the
 //! [`tandem_control::Controller`], commands the position-controlled robot and records the
 //! cycle with its ground truth ([`Record`]). A run is then summarised ([`Summary`]) and
 //! written out ([`output`]: CSV, `summary.json`, plots, MCAP, report).
 //!
 //! - [`operator`]: a body of capsules moved through keyframes;
 //! - [`camera`]: the depth camera (ray casting, shadows, noise, quantisation, range);
-//! - [`frames`]: a camera's frame pipeline split into bands on threads;
+//! - [`frames`]: the render threads (frames rendered beside the control loop);
 //! - [`tracker`]: the head tracker (noise, latency, range, faults);
 //! - [`robot`]: the robot with its own bound checks;
 //! - [`geometry`]: exact distances for ground truth;
@@ -32,6 +32,6 @@ pub mod world;
 
 pub use record::{Record, Row};
 pub use scenario::{Scenario, ScenarioError};
-pub use sim::{RunOptions, SimError, run};
+pub use sim::{RunOptions, SimError, Simulation, run};
 pub use summary::Summary;
 pub use world::World;

@@ -246,9 +246,12 @@ impl Record {
         &self.gt[k * m..(k + 1) * m]
     }
 
-    /// Mutable ground-truth values of cycle `k`.
+    /// Mutable ground-truth values of cycle `k` (the table grows to hold it).
     pub fn gt_row_mut(&mut self, k: usize) -> &mut [f64] {
         let m = self.gt_names.len();
+        if self.gt.len() < (k + 1) * m {
+            self.gt.resize((k + 1) * m, f64::INFINITY);
+        }
         &mut self.gt[k * m..(k + 1) * m]
     }
 

@@ -1,18 +1,18 @@
 //! The simulation loop: at every control period, deliver the sensors' data that is due (head
-//! samples, depth frames rendered at their capture time and processed with the robot's
+//! samples, depth frames rendered from their capture time on, with the scene and the robot's
 //! configuration at that time), step the controller, command the robot, and record the cycle
 //! with its ground truth.
 
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use tandem_control::{Controller, DepthInput, Perception, StepInput};
-use tandem_depth::{Capsule, DepthImage, DistanceEngine, FrameProcessor, ProcessingParams};
+use tandem_control::{Controller, DepthInput, HeadSample, Perception, StepInput, StepOutput};
+use tandem_depth::{Capsule, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_model::{KinematicsData, MAX_DOF, forward_kinematics};
 
-use crate::frames::FramePipeline;
+use crate::frames::{Frame, FrameFarm};
 use crate::geometry::Solid;
-use crate::record::{Frame, Record, Row};
+use crate::record::{Frame as RecordFrame, Record, Row};
 use crate::rng::Rng;
 use crate::robot::SimRobot;
 use crate::scenario::{FaultKind, Scenario};
@@ -47,220 +47,441 @@ pub struct RunOptions {
     pub keep_frame_every: usize,
     /// Called with the fraction done, about every simulated second.
     pub progress: Option<fn(f64)>,
-}
-
-/// Removes the robot and speckle from `image` with tandem-depth's [`FrameProcessor::process`]
-/// (`tests/pipeline.rs` checks that no robot pixel survives on random configurations; an early
-/// version of the depth crate's rule left some, which the simulator worked around).
-pub fn remove_robot(
-    processor: &mut FrameProcessor,
-    camera: &tandem_depth::Camera,
-    params: &ProcessingParams,
-    robot: &[Capsule],
-    image: &mut DepthImage,
-) -> Result<(), tandem_depth::DepthError> {
-    processor.process(camera, params, robot, image).map(|_| ())
+    /// An endless live session (e.g. behind the operator interface): only the latest row is
+    /// kept, no frames.
+    pub live: bool,
 }
 
 /// How long the joint history is kept \[s\] (frames are processed at their capture time).
 const HISTORY_S: f64 = 2.0;
 
-/// A camera with its pipeline and delivery state.
+/// A camera's delivery state: frames launched (rendering) and the frame in use.
 struct CameraSlot {
-    pipeline: FramePipeline,
-    /// A frame of the wrong size (fault injection).
-    wrong: DepthImage,
-    stamp: Option<f64>,
-    next_index: u64,
     rate: f64,
     latency: f64,
+    /// Index of the next frame to launch (capture time `index / rate`).
+    next_index: u64,
+    /// Frames rendering, in capture order.
+    pending: std::collections::VecDeque<u64>,
+    /// The frame the controller reads (the last delivered).
+    current: Option<Frame>,
+    /// Buffers for the next launches.
+    spare: Vec<Frame>,
+    /// A frame of the wrong size (fault injection).
+    wrong: DepthImage,
     wrong_active: bool,
 }
 
-/// Runs a scenario to the end.
-pub fn run(scenario: &Scenario, options: &RunOptions) -> Result<Record, SimError> {
-    let wall = Instant::now();
-    let world = World::new(scenario).map_err(SimError::Scenario)?;
-    let model = world.model.clone();
-    let n = model.dof();
-    let params = scenario.controller.clone();
-    let period = params.period;
-    let duration = options.duration_s.map_or(scenario.duration_s, |d| d.min(scenario.duration_s));
-    let mut rng = Rng::new(options.seed.unwrap_or(scenario.seed));
-    let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
-    if q0.len() != n {
-        return Err(SimError::Scenario(format!(
-            "robot.q0_deg has {} values, {} has {n} joints",
-            q0.len(),
-            model.name
-        )));
+/// A scenario being simulated, one control period per [`Simulation::step`]: sensors deliver
+/// what is due (head samples; depth frames rendered beside the loop since their capture time,
+/// see [`crate::frames`]), the controller steps, the position-controlled robot follows and the
+/// cycle is recorded with its ground truth. [`run`] runs one to the end; an external robot (a
+/// real or simulated KRC through FRI) takes the simulated robot's place with
+/// [`Simulation::step_measured`].
+pub struct Simulation {
+    scenario: Scenario,
+    world: World,
+    controller: Controller,
+    robot: SimRobot,
+    tracker: HeadTracker,
+    head_override: Option<HeadSample>,
+    farm: FrameFarm,
+    cameras: Vec<CameraSlot>,
+    processing_seed: u64,
+    rng: Rng,
+    record: Record,
+    options: RunOptions,
+    /// Cycles run.
+    k: usize,
+    /// Cycles of the scenario (its duration or the option's).
+    steps: usize,
+    next_mode: usize,
+    /// Joint positions of past cycles, for the configuration at a frame's capture time.
+    history: std::collections::VecDeque<(f64, [f64; MAX_DOF])>,
+    render_kin: KinematicsData,
+    now_scene: Vec<Solid>,
+    qd: [f64; MAX_DOF],
+    last_progress: f64,
+    wall: Instant,
+}
+
+impl Simulation {
+    /// Builds the world, the sensors, the controller and the robot of `scenario`.
+    pub fn new(scenario: &Scenario, options: &RunOptions) -> Result<Simulation, SimError> {
+        let world = World::new(scenario).map_err(SimError::Scenario)?;
+        let model = world.model.clone();
+        let n = model.dof();
+        let params = scenario.controller.clone();
+        let period = params.period;
+        let duration =
+            options.duration_s.map_or(scenario.duration_s, |d| d.min(scenario.duration_s));
+        let seed = options.seed.unwrap_or(scenario.seed);
+        let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
+        if q0.len() != n {
+            return Err(SimError::Scenario(format!(
+                "robot.q0_deg has {} values, {} has {n} joints",
+                q0.len(),
+                model.name
+            )));
+        }
+        if scenario.camera.len() > MAX_CAMERAS {
+            return Err(SimError::Scenario(format!(
+                "{} cameras; at most {MAX_CAMERAS}",
+                scenario.camera.len()
+            )));
+        }
+        let farm = FrameFarm::new(
+            &scenario.camera,
+            &world.static_solids(),
+            ProcessingParams::default(),
+            seed,
+        )?;
+        let mut cameras = Vec::new();
+        for (i, (spec, cam)) in scenario.camera.iter().zip(farm.cameras()).enumerate() {
+            let intr = *cam.intrinsics();
+            // Frames in flight at once: up to latency × rate + 1, plus the one in use.
+            let buffers = (spec.latency_s * spec.rate_hz).ceil().max(0.0) as usize + 2;
+            cameras.push(CameraSlot {
+                rate: spec.rate_hz,
+                latency: spec.latency_s,
+                next_index: 0,
+                pending: Default::default(),
+                current: None,
+                spare: (0..buffers).map(|_| Frame::for_camera(i, cam)).collect(),
+                wrong: DepthImage::new(intr.width / 2, intr.height / 2)?,
+                wrong_active: false,
+            });
+        }
+        let perception = if cameras.is_empty() {
+            Perception::Disabled
+        } else {
+            Perception::Depth(DistanceEngine::new(farm.cameras().to_vec())?)
+        };
+        let controller = Controller::new(model.clone(), params, perception)?;
+        let robot = SimRobot::new(&model, &q0, period)?;
+        let steps = (duration / period).round() as usize;
+        let record = Record::new(scenario, &world, if options.live { 1 } else { steps }, duration);
+        let mut q_hist = [0.0; MAX_DOF];
+        q_hist[..n].copy_from_slice(&q0);
+        Ok(Simulation {
+            tracker: HeadTracker::new(&scenario.tracker),
+            scenario: scenario.clone(),
+            render_kin: KinematicsData::new(&model),
+            world,
+            controller,
+            robot,
+            head_override: None,
+            farm,
+            cameras,
+            processing_seed: seed,
+            rng: Rng::new(seed),
+            record,
+            options: options.clone(),
+            k: 0,
+            steps,
+            next_mode: 0,
+            history: std::iter::once((0.0, q_hist)).collect(),
+            now_scene: Vec::with_capacity(64),
+            qd: [0.0; MAX_DOF],
+            last_progress: 0.0,
+            wall: Instant::now(),
+        })
     }
 
-    let mut cameras = Vec::new();
-    let static_solids = world.static_solids();
-    for spec in &scenario.camera {
-        let pipeline = FramePipeline::new(spec, &static_solids)?;
-        let intr = *pipeline.camera().intrinsics();
-        cameras.push(CameraSlot {
-            wrong: DepthImage::new(intr.width / 2, intr.height / 2)?,
-            pipeline,
-            stamp: None,
-            next_index: 0,
-            rate: spec.rate_hz,
-            latency: spec.latency_s,
-            wrong_active: false,
-        });
+    /// Simulated time of the next cycle \[s\].
+    pub fn time(&self) -> f64 {
+        self.k as f64 * self.controller.params().period
     }
-    let perception = if cameras.is_empty() {
-        Perception::Disabled
-    } else {
-        Perception::Depth(DistanceEngine::new(
-            cameras.iter().map(|c| c.pipeline.camera().clone()).collect(),
-        )?)
-    };
-    let mut controller = Controller::new(model.clone(), params.clone(), perception)?;
-    let mut robot = SimRobot::new(&model, &q0, period)?;
-    let mut tracker = HeadTracker::new(&scenario.tracker);
-    let processing = ProcessingParams::default();
 
-    let ncp = model.control_points.len();
-    let cp_radius: Vec<f64> = model.control_points.iter().map(|c| c.radius).collect();
-    let steps = (duration / period).round() as usize;
-    let mut record = Record::new(scenario, &world, steps, duration);
-    let mut history: std::collections::VecDeque<(f64, [f64; MAX_DOF])> = Default::default();
-    let mut render_kin = KinematicsData::new(&model);
-    let mut scene: Vec<Solid> = Vec::with_capacity(64);
-    let mut frame_scene: Vec<Solid> = Vec::with_capacity(64);
-    let mut now_scene: Vec<Solid> = Vec::with_capacity(64);
-    let mut robot_solids: Vec<Solid> = Vec::with_capacity(16);
-    let mut robot_capsules: Vec<Capsule> = Vec::with_capacity(16);
-    let mut qd = vec![0.0; n];
-    let mut next_mode = 0;
-    let zero = [0.0; MAX_DOF];
-    let mut last_progress = 0.0;
+    /// Whether the scenario's duration has been simulated.
+    pub fn finished(&self) -> bool {
+        self.k >= self.steps
+    }
 
-    let mut q_hist = [0.0; MAX_DOF];
-    q_hist[..n].copy_from_slice(&q0);
-    history.push_back((0.0, q_hist));
+    /// The controller (its diagnostics are the last cycle's).
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
 
-    for k in 0..steps {
-        let t = k as f64 * period;
-        // Operator commands.
-        while next_mode < scenario.mode_change.len()
-            && scenario.mode_change[next_mode].t <= t + 1e-12
+    /// The controller, to change its mode or parameters (e.g. from an operator's menu).
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
+    /// The simulated world.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The world's solids at the last cycle: the body's parts, the obstacles, the floor
+    /// ([`World::scene`] order).
+    pub fn scene(&self) -> &[Solid] {
+        &self.now_scene
+    }
+
+    /// The simulated robot's joint positions.
+    pub fn robot_q(&self) -> &[f64] {
+        self.robot.q()
+    }
+
+    /// The latest delivered depth frame of each camera that has delivered one.
+    pub fn depth_frames(&self) -> impl Iterator<Item = (&tandem_depth::Camera, &DepthImage)> {
+        self.cameras
+            .iter()
+            .zip(self.farm.cameras())
+            .filter_map(|(slot, cam)| slot.current.as_ref().map(|f| (cam, &f.image)))
+    }
+
+    /// Replaces the simulated head tracker's samples by `head` (e.g. a headset's own pose,
+    /// stamped on this simulation's clock), or gives the tracker back (`None`). The
+    /// controller's validity and staleness rules apply to it as to any head input.
+    pub fn set_head_override(&mut self, head: Option<HeadSample>) {
+        self.head_override = head;
+    }
+
+    /// The last recorded cycle.
+    pub fn last_row(&self) -> Option<&Row> {
+        self.record.rows.last()
+    }
+
+    /// The record so far.
+    pub fn record(&self) -> &Record {
+        &self.record
+    }
+
+    /// Ends the run: its record, with the wall time.
+    pub fn finish(mut self) -> Record {
+        self.record.wall_time_s = self.wall.elapsed().as_secs_f64();
+        self.record.violations = self.robot.violations();
+        self.record
+    }
+
+    /// One control period against the simulated robot. `Ok(false)` once the scenario's
+    /// duration has been simulated (nothing is done then).
+    pub fn step(&mut self) -> Result<bool, SimError> {
+        if self.finished() {
+            return Ok(false);
+        }
+        let n = self.world.model.dof();
+        let mut q = [0.0; MAX_DOF];
+        q[..n].copy_from_slice(self.robot.q());
+        let qd = self.qd;
+        let command = self.cycle(&q[..n], &qd[..n])?;
+        self.robot.command(command.q())?;
+        self.qd[..n].copy_from_slice(command.qd());
+        self.end_cycle();
+        Ok(true)
+    }
+
+    /// One control period against an external robot: `q` and `qd` are its state at
+    /// [`Simulation::time`] (measured, or the commanded state of a position-controlled
+    /// robot); returns the command to send. The command is also checked against the bounds
+    /// as the simulated robot would (its violations count in the record).
+    pub fn step_measured(&mut self, q: &[f64], qd: &[f64]) -> Result<StepOutput, SimError> {
+        let n = self.world.model.dof();
+        if q.len() != n || qd.len() != n {
+            return Err(SimError::Robot(crate::robot::RobotError::Length {
+                expected: n,
+                got: q.len().min(qd.len()),
+            }));
+        }
+        let command = self.cycle(q, qd)?;
+        self.robot.command(command.q())?;
+        self.end_cycle();
+        Ok(command)
+    }
+
+    fn end_cycle(&mut self) {
+        let n = self.world.model.dof();
+        let period = self.controller.params().period;
+        let t = self.time();
+        self.record.violations = self.robot.violations();
+        let mut qh = [0.0; MAX_DOF];
+        qh[..n].copy_from_slice(self.robot.q());
+        self.history.push_back((t + period, qh));
+        while self.history.len() > 2 && self.history[1].0 < t - HISTORY_S {
+            self.history.pop_front();
+        }
+        self.k += 1;
+        if let Some(p) = self.options.progress
+            && t - self.last_progress >= 1.0
         {
-            let m = &scenario.mode_change[next_mode];
+            self.last_progress = t;
+            p(t / (self.steps as f64 * period));
+        }
+    }
+
+    /// Operator commands, sensors and the controller step of the cycle at [`Self::time`],
+    /// with the robot at `q`, `qd`; records the cycle.
+    fn cycle(&mut self, q: &[f64], qd: &[f64]) -> Result<StepOutput, SimError> {
+        let t = self.time();
+        self.operator_commands(t)?;
+        self.head_samples(t);
+        self.launch_frames(t)?;
+        self.deliver_frames(t)?;
+
+        let mut refs: [&DepthImage; MAX_CAMERAS] = [&*EMPTY_FRAME; MAX_CAMERAS];
+        let mut stamp = f64::INFINITY;
+        for (slot, c) in refs.iter_mut().zip(&self.cameras) {
+            match (&c.current, c.wrong_active) {
+                (_, true) => *slot = &c.wrong,
+                (Some(f), false) => *slot = &f.image,
+                (None, false) => {}
+            }
+            stamp = stamp.min(c.current.as_ref().map_or(f64::NAN, |f| f.capture_time));
+        }
+        let ncam = self.cameras.len();
+        let depth =
+            (ncam > 0 && stamp.is_finite()).then_some(DepthInput { frames: &refs[..ncam], stamp });
+        let head = self.head_override.as_ref().or(self.tracker.latest());
+        let started = Instant::now();
+        let out = *self.controller.step(&StepInput { t, q, qd, head, depth })?;
+        let step_wall = started.elapsed().as_secs_f64();
+        self.record_cycle(t, step_wall);
+        Ok(out)
+    }
+
+    fn operator_commands(&mut self, t: f64) -> Result<(), SimError> {
+        while let Some(m) =
+            self.scenario.mode_change.get(self.next_mode).filter(|m| m.t <= t + 1e-12)
+        {
             if let Some(mode) = m.mode {
-                controller.set_mode(mode, t);
+                self.controller.set_mode(mode, t);
             }
             if let Some(th) = m.theta_d_deg {
-                controller.set_theta_d(th).map_err(|e| SimError::Scenario(e.to_string()))?;
+                self.controller.set_theta_d(th).map_err(|e| SimError::Scenario(e.to_string()))?;
             }
-            next_mode += 1;
+            self.next_mode += 1;
         }
-        let fault = |kind: FaultKind, tm: f64, cam: Option<usize>| {
-            scenario
-                .fault
-                .iter()
-                .any(|f| f.kind == kind && f.active(tm) && cam.is_none_or(|c| c == f.camera))
-        };
-        // Head samples due by now.
-        while tracker.due(t) {
-            let tm = tracker.next_measurement();
-            let f = if fault(FaultKind::TrackerDropout, tm, None) {
+        Ok(())
+    }
+
+    fn fault(&self, kind: FaultKind, t: f64, camera: Option<usize>) -> bool {
+        self.scenario
+            .fault
+            .iter()
+            .any(|f| f.kind == kind && f.active(t) && camera.is_none_or(|c| c == f.camera))
+    }
+
+    /// Head samples measured by now.
+    fn head_samples(&mut self, t: f64) {
+        while self.tracker.due(t) {
+            let tm = self.tracker.next_measurement();
+            let f = if self.fault(FaultKind::TrackerDropout, tm, None) {
                 TrackerFault::Dropout
-            } else if fault(FaultKind::NanPose, tm, None) {
+            } else if self.fault(FaultKind::NanPose, tm, None) {
                 TrackerFault::NanPose
             } else {
                 TrackerFault::None
             };
-            tracker.measure(&world.head(tm), f, &mut rng);
+            self.tracker.measure(&self.world.head(tm), f, &mut self.rng);
         }
-        // Depth frames due by now: render at capture time, process with the configuration then.
-        for (ci, cam) in cameras.iter_mut().enumerate() {
+    }
+
+    /// Starts rendering every frame captured by now, with the scene and the robot's
+    /// configuration at its capture time.
+    fn launch_frames(&mut self, t: f64) -> Result<(), SimError> {
+        let model = &self.world.model;
+        let n = model.dof();
+        let zero = [0.0; MAX_DOF];
+        for ci in 0..self.cameras.len() {
             loop {
-                let tc = cam.next_index as f64 / cam.rate;
-                if tc + cam.latency > t + 1e-12 {
+                let cam = &mut self.cameras[ci];
+                let index = cam.next_index;
+                let tc = index as f64 / cam.rate;
+                if tc > t + 1e-12 {
                     break;
                 }
                 cam.next_index += 1;
-                if fault(FaultKind::FrozenCamera, tc, Some(ci)) {
+                if self.fault(FaultKind::FrozenCamera, tc, Some(ci)) {
                     continue;
                 }
-                cam.wrong_active = fault(FaultKind::WrongSizeFrame, tc, Some(ci));
-                let qc = interpolate(&history, tc, n);
-                forward_kinematics(&model, &mut render_kin, &qc[..n], &zero[..n])
+                let cam = &mut self.cameras[ci];
+                let mut frame = match cam.spare.pop() {
+                    Some(f) => f,
+                    None => Frame::for_camera(ci, &self.farm.cameras()[ci]),
+                };
+                let qc = interpolate(&self.history, tc, n);
+                forward_kinematics(model, &mut self.render_kin, &qc[..n], &zero[..n])
                     .map_err(|e| SimError::Scenario(format!("kinematics: {e}")))?;
-                robot_solids.clear();
-                robot_capsules.clear();
+                (frame.index, frame.capture_time) = (index, tc);
+                frame.seed = crate::frames::frame_seed(self.processing_seed, ci, index);
+                self.world.dynamic_scene(tc, &mut frame.scene);
+                frame.robot.clear();
                 for i in 0..model.collision.len() {
-                    let s = shape_solid(&render_kin.collision_world(&model, i));
+                    let s = shape_solid(&self.render_kin.collision_world(model, i));
                     if let Solid::Capsule { a, b, radius } = s {
-                        robot_capsules.push(Capsule { a, b, radius });
+                        frame.robot.push(Capsule { a, b, radius });
                     }
-                    robot_solids.push(s);
+                    frame.scene.push(s);
                 }
-                if ci == 0 {
-                    world.scene(tc, &mut frame_scene);
+                self.world.scene(tc, &mut frame.world);
+                cam.pending.push_back(index);
+                self.farm.launch(frame)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes every frame due by now (capture time + latency) as the camera's current one.
+    fn deliver_frames(&mut self, t: f64) -> Result<(), SimError> {
+        for ci in 0..self.cameras.len() {
+            while let Some(&index) = self.cameras[ci].pending.front() {
+                let cam = &self.cameras[ci];
+                let tc = index as f64 / cam.rate;
+                if tc + cam.latency > t + 1e-12 {
+                    break;
                 }
-                world.dynamic_scene(tc, &mut scene);
-                scene.extend_from_slice(&robot_solids);
-                cam.pipeline.capture(&scene, &robot_capsules, &processing, &mut rng)?;
-                cam.stamp = Some(tc);
-                if ci == 0
-                    && options.keep_frame_every > 0
-                    && (cam.next_index - 1) % options.keep_frame_every as u64 == 0
-                {
-                    record.frames.push(Frame::from_image(tc, cam.pipeline.frame()));
+                let frame = self.farm.collect(ci, index)?;
+                let wrong = self.fault(FaultKind::WrongSizeFrame, tc, Some(ci));
+                let keep = self.options.keep_frame_every;
+                if ci == 0 && keep > 0 && index % keep as u64 == 0 && !self.options.live {
+                    self.record.frames.push(RecordFrame::from_image(tc, &frame.image));
+                }
+                let cam = &mut self.cameras[ci];
+                cam.pending.pop_front();
+                cam.wrong_active = wrong;
+                if let Some(old) = cam.current.replace(frame) {
+                    cam.spare.push(old);
                 }
             }
         }
-        let frames: Vec<&DepthImage> = cameras
-            .iter()
-            .map(|c| if c.wrong_active { &c.wrong } else { c.pipeline.frame() })
-            .collect();
-        let stamp =
-            cameras.iter().map(|c| c.stamp).try_fold(f64::INFINITY, |acc, s| s.map(|s| acc.min(s)));
-        let depth =
-            stamp.filter(|_| !frames.is_empty()).map(|stamp| DepthInput { frames: &frames, stamp });
+        Ok(())
+    }
 
-        // The controller.
-        let q_now: Vec<f64> = robot.q().to_vec();
-        let started = Instant::now();
-        let out =
-            controller.step(&StepInput { t, q: &q_now, qd: &qd, head: tracker.latest(), depth })?;
-        let step_wall = started.elapsed().as_secs_f64();
-        let (cmd_q, cmd_qd) = (out.q().to_vec(), out.qd().to_vec());
-        let diag = *controller.diagnostics();
-
-        // Ground truth at t: robot (at q_now, the controller's kinematics) against the world.
-        let kin = controller.kinematics();
-        world.scene(t, &mut now_scene);
-        let mut row = Row::from_diagnostics(&diag, n, ncp);
+    /// The cycle's row: the controller's diagnostics and the ground truth at `t`.
+    fn record_cycle(&mut self, t: f64, step_wall: f64) {
+        let model = &self.world.model;
+        let (n, ncp) = (model.dof(), model.control_points.len());
+        let params = self.controller.params();
+        let diag = self.controller.diagnostics();
+        let kin = self.controller.kinematics();
+        self.world.scene(t, &mut self.now_scene);
+        let mut row = Row::from_diagnostics(diag, n, ncp);
         row.step_wall_s = step_wall;
-        for (i, pd) in controller.distances().iter().enumerate().take(ncp) {
+        for (i, pd) in self.controller.distances().iter().enumerate().take(ncp) {
             if let Some(p) = pd.nearest {
                 row.nearest[i] = p;
             }
         }
-        let head_true = world.head(t);
-        row.head_true = head_true.position;
-        row.moving = world.moving(t);
-        let shoulder = kin.shoulder(&model);
-        row.reachable = (diag.target - shoulder).norm() <= record.reach - 0.02;
-        let gt = record.gt_row_mut(k);
-        gt.fill(f64::INFINITY);
+        row.head_true = self.world.head(t).position;
+        row.moving = self.world.moving(t);
+        row.reachable = (diag.target - kin.shoulder(model)).norm() <= self.record.reach - 0.02;
+        // Robot (at the state the controller was given) against the world.
         let (mut human, mut obstacles) = (f64::INFINITY, f64::INFINITY);
+        let k = if self.options.live { 0 } else { self.k };
+        let gt = self.record.gt_row_mut(k);
+        gt.fill(f64::INFINITY);
         for i in 0..model.collision.len() {
-            let rs = shape_solid(&kin.collision_world(&model, i));
-            for s in &now_scene[..BODY_PARTS] {
+            let rs = shape_solid(&kin.collision_world(model, i));
+            for s in &self.now_scene[..BODY_PARTS] {
                 human = human.min(rs.separation(s).distance);
             }
-            if !world.moving_shapes.contains(&i) {
+            if !self.world.moving_shapes.contains(&i) {
                 continue;
             }
-            for (j, o) in world.obstacles.iter().enumerate() {
-                let d = rs.separation(&now_scene[BODY_PARTS + j]).distance;
+            for (j, o) in self.world.obstacles.iter().enumerate() {
+                let d = rs.separation(&self.now_scene[BODY_PARTS + j]).distance;
                 gt[j + 1] = gt[j + 1].min(d);
                 if o.human {
                     human = human.min(d);
@@ -274,50 +495,51 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> Result<Record, SimError
         row.gt_obstacles = obstacles;
         // Control points: clearance now (for "unobstructed") and against the scene of the
         // frame in use (for the depth-vs-truth check), with the visibility of the nearest point.
+        let frame = self.cameras.first().and_then(|c| c.current.as_ref());
         let mut nearest_now = f64::INFINITY;
-        for (i, &radius) in cp_radius.iter().enumerate() {
-            let p = kin.control_points()[i].p_world;
-            let ball = Solid::sphere(p, radius);
-            let solids_now = &now_scene[..now_scene.len() - 1];
+        for (i, cp) in model.control_points.iter().enumerate() {
+            let ball = Solid::sphere(kin.control_points()[i].p_world, cp.radius);
+            // The floor (last) is not an obstacle of the control points.
+            let solids_now = &self.now_scene[..self.now_scene.len() - 1];
             let d_now = solids_now
                 .iter()
                 .map(|s| ball.separation(s).distance)
                 .fold(f64::INFINITY, f64::min);
             nearest_now = nearest_now.min(d_now);
             row.cp_now[i] = d_now;
-            if let Some(cam) = cameras.first().filter(|_| !frame_scene.is_empty()) {
-                let best = frame_scene
+            if let Some(f) = frame {
+                let best = f
+                    .world
                     .iter()
                     .map(|s| ball.separation(s))
-                    .min_by(|a, b| a.distance.total_cmp(&b.distance))
-                    .expect("non-empty scene");
-                row.cp_truth[i] = best.distance;
-                row.cp_visible[i] = visible(&cam.pipeline, &best.on_second);
+                    .min_by(|a, b| a.distance.total_cmp(&b.distance));
+                if let Some(best) = best {
+                    row.cp_truth[i] = best.distance;
+                    row.cp_visible[i] = visible(&self.farm.cameras()[0], f, &best.on_second);
+                }
             }
         }
         row.obstructed = nearest_now < params.rho;
-        record.push(row);
-
-        // The robot moves; the history grows.
-        robot.command(&cmd_q)?;
-        record.violations = robot.violations();
-        qd.copy_from_slice(&cmd_qd);
-        let mut qh = [0.0; MAX_DOF];
-        qh[..n].copy_from_slice(robot.q());
-        history.push_back((t + period, qh));
-        while history.len() > 2 && history[1].0 < t - HISTORY_S {
-            history.pop_front();
+        if self.options.live {
+            self.record.rows.clear();
         }
-        if let Some(p) = options.progress
-            && t - last_progress >= 1.0
-        {
-            last_progress = t;
-            p(t / duration);
-        }
+        self.record.push(row);
     }
-    record.wall_time_s = wall.elapsed().as_secs_f64();
-    Ok(record)
 }
+
+/// Runs a scenario to the end.
+pub fn run(scenario: &Scenario, options: &RunOptions) -> Result<Record, SimError> {
+    let mut sim = Simulation::new(scenario, options)?;
+    while sim.step()? {}
+    Ok(sim.finish())
+}
+
+/// The most cameras a scenario may have (the controller's runtime limit).
+pub const MAX_CAMERAS: usize = tandem_control::runtime::MAX_CAMERAS;
+
+/// Stands in for cameras without a frame yet (never evaluated: no stamp, no depth input).
+static EMPTY_FRAME: std::sync::LazyLock<DepthImage> =
+    std::sync::LazyLock::new(|| DepthImage::new(1, 1).expect("1×1 image"));
 
 /// Joint positions at `t`, linear between the recorded samples (clamped to the ends).
 fn interpolate(
@@ -341,21 +563,20 @@ fn interpolate(
     q
 }
 
-/// Whether world point `p` is what camera `cam` saw at its pixel in the last frame: the
-/// noiseless render is within 2 cm of its depth (nothing in front) and the processed frame
-/// kept a reading there (not removed as robot or speckle, not shadowed).
-fn visible(cam: &FramePipeline, p: &Vector3<f64>) -> bool {
-    let (c, frame) = (cam.camera(), cam.frame());
-    let pc = c.world_to_cam(p);
+/// Whether world point `p` is what `camera` saw at its pixel in `frame`: the noiseless
+/// render is within 2 cm of its depth (nothing in front) and the processed frame kept a
+/// reading there (not removed as robot or speckle, not shadowed).
+fn visible(camera: &tandem_depth::Camera, frame: &Frame, p: &Vector3<f64>) -> bool {
+    let pc = camera.world_to_cam(p);
     if pc.z <= 0.0 {
         return false;
     }
-    let (u, v) = c.intrinsics().project(&pc);
+    let intr = camera.intrinsics();
+    let (u, v) = intr.project(&pc);
     let (u, v) = (u.round(), v.round());
-    let (w, h) = (c.intrinsics().width as f64, c.intrinsics().height as f64);
-    if u < 0.0 || v < 0.0 || u >= w || v >= h {
+    if u < 0.0 || v < 0.0 || u >= intr.width as f64 || v >= intr.height as f64 {
         return false;
     }
-    let truth = cam.truth(u as usize, v as usize) as f64;
-    (truth - pc.z).abs() < 0.02 && frame.get(u as u32, v as u32).is_some_and(f32::is_finite)
+    let truth = frame.truth[v as usize * intr.width as usize + u as usize] as f64;
+    (truth - pc.z).abs() < 0.02 && frame.image.get(u as u32, v as u32).is_some_and(f32::is_finite)
 }

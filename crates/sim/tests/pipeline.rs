@@ -52,14 +52,7 @@ fn self_removal_leaves_no_robot_pixel() {
             .collect();
         sim.render(&solids, &mut rng, &mut img).unwrap();
         let before = img.valid_count();
-        tandem_sim::sim::remove_robot(
-            &mut proc,
-            &cam,
-            &ProcessingParams::default(),
-            &caps,
-            &mut img,
-        )
-        .unwrap();
+        proc.process(&cam, &ProcessingParams::default(), &caps, &mut img).unwrap();
         let mut left = Vec::new();
         for v in 0..480 {
             for u in 0..640 {

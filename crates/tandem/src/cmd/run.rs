@@ -48,6 +48,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         duration_s: args.duration,
         keep_frame_every: if args.no_mcap { 0 } else { 15 },
         progress: (!args.quiet).then_some(progress as fn(f64)),
+        live: false,
     };
     let record = tandem_sim::run(&scenario, &options).context("simulation")?;
     if !args.quiet {
