@@ -1,19 +1,35 @@
 //! Tandem's controller as the link's command source: every measurement accepted in command
-//! mode runs one controller step, and its joint position command goes back to the KRC.
+//! mode runs one control step, and its joint position command goes back to the KRC.
 //!
-//! The controller's state is the *commanded* state (position and velocity of the last
-//! command), as for any position-controlled robot; the measured position re-syncs it when the
-//! link (re-)enters command mode, after a measurement timeout, and whenever the robot has not
-//! followed the command (more than `max_tracking_error`).
+//! What is stepped is a [`CycleStep`]: the controller with its live inputs
+//! ([`LiveController`]), or a whole simulated world around it (the simulator's experiments run
+//! through FRI, `tandem run --fri`). The source keeps the *commanded* state (position and
+//! velocity of the last command), as for any position-controlled robot; the measured position
+//! re-syncs it when the link (re-)enters command mode, after a measurement timeout, and
+//! whenever the robot has not followed the command (more than `max_tracking_error`).
 
 use std::time::{Duration, Instant};
 
-use tandem_control::{Controller, ControllerParams, DepthInput, HeadSample, StepInput};
+use tandem_control::{Controller, ControllerParams, DepthInput, HeadSample, StepInput, StepOutput};
+use tandem_model::RobotModel;
 
 use crate::link::{JointCommandSource, LinkConfig, LinkPhase, MeasuredState};
 use crate::packet::JOINTS;
 
-/// What the controller source needs besides the measurements: the latest head sample and
+/// One control cycle of whatever drives the robot through the link.
+pub trait CycleStep {
+    /// The robot being driven.
+    fn model(&self) -> &RobotModel;
+    /// Adopts the link's cycle time (s); `false` when it cannot (the cycle then fails).
+    fn follow_cycle(&mut self, cycle: f64) -> bool;
+    /// One step from the commanded state `q`, `qd`; `None` when there is no command this
+    /// cycle (the link holds the last one).
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput>;
+    /// After the command has been sent: work that need not delay it.
+    fn after_answer(&mut self) {}
+}
+
+/// What the live controller needs besides the measurements: the latest head sample and
 /// depth frames, if the deployment has them (the sources live outside the FRI link).
 pub trait ControllerInputs {
     /// The latest head sample (time on the controller's clock).
@@ -34,10 +50,55 @@ impl ControllerInputs for NoInputs {
     }
 }
 
+/// The controller on the wall clock with its live inputs.
+pub struct LiveController<I: ControllerInputs> {
+    controller: Controller,
+    inputs: I,
+    start: Instant,
+}
+
+impl<I: ControllerInputs> LiveController<I> {
+    /// `controller` fed by `inputs`; its clock starts now.
+    pub fn new(controller: Controller, inputs: I) -> Self {
+        LiveController { controller, inputs, start: Instant::now() }
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+}
+
+impl<I: ControllerInputs> CycleStep for LiveController<I> {
+    fn model(&self) -> &RobotModel {
+        self.controller.model()
+    }
+
+    fn follow_cycle(&mut self, cycle: f64) -> bool {
+        if (self.controller.params().period - cycle).abs() < 1e-6 {
+            return true;
+        }
+        let params = ControllerParams { period: cycle, ..self.controller.params().clone() };
+        self.controller.set_params(params).is_ok()
+    }
+
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
+        let t = self.start.elapsed().as_secs_f64();
+        let head = self.inputs.head(t);
+        let controller = &mut self.controller;
+        let mut out = None;
+        self.inputs.with_depth(t, &mut |depth| {
+            out =
+                controller.step(&StepInput { t, q, qd, head: head.as_ref(), depth }).ok().copied();
+        });
+        out
+    }
+}
+
 /// Counters of the controller source.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ControllerSourceStats {
-    /// Controller steps run.
+    /// Control steps run.
     pub steps: u64,
     /// Steps that returned no command (the link held the last one).
     pub failed_steps: u64,
@@ -47,52 +108,46 @@ pub struct ControllerSourceStats {
     pub stale: u64,
 }
 
-/// The controller as a [`JointCommandSource`].
-pub struct ControllerSource<I: ControllerInputs> {
-    controller: Controller,
-    inputs: I,
+/// A [`CycleStep`] as a [`JointCommandSource`].
+pub struct ControllerSource<C: CycleStep> {
+    stepper: C,
     q: [f64; JOINTS],
     qd: [f64; JOINTS],
     synced: bool,
-    start: Instant,
     /// Re-sync when the measured position is farther than this from the command (rad).
     pub max_tracking_error: f64,
     /// Counters.
     pub stats: ControllerSourceStats,
 }
 
-impl<I: ControllerInputs> ControllerSource<I> {
-    /// Wraps `controller` (a 7-joint robot) with its inputs.
-    pub fn new(controller: Controller, inputs: I) -> Result<Self, String> {
-        if controller.model().dof() != JOINTS {
-            return Err(format!("FRI drives 7 joints; the robot has {}", controller.model().dof()));
-        }
+impl<C: CycleStep> ControllerSource<C> {
+    /// Wraps `stepper` (a 7-joint robot).
+    pub fn new(stepper: C) -> Result<Self, String> {
+        LinkConfig::for_model(stepper.model(), 1)?;
         Ok(ControllerSource {
-            controller,
-            inputs,
+            stepper,
             q: [0.0; JOINTS],
             qd: [0.0; JOINTS],
             synced: false,
-            start: Instant::now(),
             max_tracking_error: 0.05,
             stats: ControllerSourceStats::default(),
         })
     }
 
-    /// The controller.
-    pub fn controller(&self) -> &Controller {
-        &self.controller
+    /// What is stepped.
+    pub fn stepper(&self) -> &C {
+        &self.stepper
+    }
+
+    /// What is stepped, by value.
+    pub fn into_stepper(self) -> C {
+        self.stepper
     }
 
     /// The link's bounds from the robot description (position and velocity limits).
     pub fn link_config(&self, stale_cycles: u32) -> LinkConfig {
-        let joints = &self.controller.model().joints;
-        LinkConfig {
-            q_min: std::array::from_fn(|j| joints[j].limits.lower),
-            q_max: std::array::from_fn(|j| joints[j].limits.upper),
-            v_max: std::array::from_fn(|j| joints[j].limits.velocity),
-            stale_cycles,
-        }
+        LinkConfig::for_model(self.stepper.model(), stale_cycles)
+            .expect("a 7-joint robot (checked by ControllerSource::new)")
     }
 
     fn sync(&mut self, q: &[f64; JOINTS]) {
@@ -101,18 +156,9 @@ impl<I: ControllerInputs> ControllerSource<I> {
         self.synced = true;
         self.stats.resyncs += 1;
     }
-
-    /// Follows the KRC's cycle time (1–10 ms); `false` when it is outside the controller's range.
-    fn follow_cycle(&mut self, cycle: f64) -> bool {
-        if (self.controller.params().period - cycle).abs() < 1e-6 {
-            return true;
-        }
-        let params = ControllerParams { period: cycle, ..self.controller.params().clone() };
-        self.controller.set_params(params).is_ok()
-    }
 }
 
-impl<I: ControllerInputs> JointCommandSource for ControllerSource<I> {
+impl<C: CycleStep> JointCommandSource for ControllerSource<C> {
     fn on_measurement(&mut self, m: &MeasuredState) -> Option<[f64; JOINTS]> {
         if m.phase != LinkPhase::Command {
             // Monitor, waiting or re-sync: track the robot, command nothing of our own.
@@ -123,23 +169,12 @@ impl<I: ControllerInputs> JointCommandSource for ControllerSource<I> {
         if !self.synced || tracking > self.max_tracking_error {
             self.sync(&m.q);
         }
-        if !self.follow_cycle(m.cycle) {
+        if !self.stepper.follow_cycle(m.cycle) {
             self.stats.failed_steps += 1;
             return None;
         }
-        let t = self.start.elapsed().as_secs_f64();
-        let head = self.inputs.head(t);
-        let (q, qd) = (self.q, self.qd);
-        let controller = &mut self.controller;
-        let mut out = None;
-        self.inputs.with_depth(t, &mut |depth| {
-            out = controller
-                .step(&StepInput { t, q: &q, qd: &qd, head: head.as_ref(), depth })
-                .ok()
-                .copied();
-        });
         self.stats.steps += 1;
-        match out {
+        match self.stepper.step(&self.q, &self.qd) {
             Some(o) => {
                 self.q.copy_from_slice(o.q());
                 self.qd.copy_from_slice(o.qd());
@@ -155,5 +190,94 @@ impl<I: ControllerInputs> JointCommandSource for ControllerSource<I> {
     fn on_stale(&mut self, _age: Duration) {
         self.stats.stale += 1;
         self.synced = false;
+    }
+
+    fn after_answer(&mut self) {
+        self.stepper.after_answer();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::packet::{InterfaceState, Quality, RobotStatus};
+    use tandem_control::{Mode, Perception};
+
+    fn measurement(phase: LinkPhase, q: [f64; JOINTS]) -> MeasuredState {
+        MeasuredState {
+            seq: 0,
+            lost_before: 0,
+            krc_time: 0.0,
+            cycle: 0.005,
+            interface: InterfaceState::Command,
+            quality: Quality::Ok,
+            robot: RobotStatus::default(),
+            phase,
+            q,
+            q_krc: [0.3; JOINTS],
+            tau: [0.0; JOINTS],
+            tau_ext: [0.0; JOINTS],
+        }
+    }
+
+    fn source() -> ControllerSource<LiveController<NoInputs>> {
+        let model = RobotModel::builtin("lwr4").unwrap();
+        let mut controller =
+            Controller::new(model, ControllerParams::default(), Perception::Disabled).unwrap();
+        controller.set_mode(Mode::Follow, 0.0);
+        ControllerSource::new(LiveController::new(controller, NoInputs)).unwrap()
+    }
+
+    #[test]
+    fn monitor_mirrors_the_krc_and_command_starts_from_the_measured_state() {
+        let mut s = source();
+        let q = [0.1, 0.5, 0.0, -1.0, 0.0, 0.6, 0.0];
+        assert_eq!(s.on_measurement(&measurement(LinkPhase::Monitor, q)), Some([0.3; JOINTS]));
+        // Without a head the controller holds: the command is the measured position.
+        let c = s.on_measurement(&measurement(LinkPhase::Command, q)).unwrap();
+        assert!(c.iter().zip(&q).all(|(a, b)| (a - b).abs() < 1e-12), "{c:?}");
+        assert_eq!(s.stats.resyncs, 1);
+        // The robot lags by more than the tracking bound: re-sync to where it is.
+        let far = [0.2, 0.5, 0.0, -1.0, 0.0, 0.6, 0.0];
+        let c = s.on_measurement(&measurement(LinkPhase::Command, far)).unwrap();
+        assert_eq!(s.stats.resyncs, 2);
+        // (the step starts from it: one cycle's motion at most a T² away).
+        assert!(c.iter().zip(&far).all(|(a, b)| (a - b).abs() < 1e-3), "{c:?}");
+        // A stale report forces a re-sync at the next command cycle.
+        s.on_stale(Duration::from_millis(20));
+        s.on_measurement(&measurement(LinkPhase::Command, far)).unwrap();
+        assert_eq!((s.stats.resyncs, s.stats.stale), (3, 1));
+    }
+
+    #[test]
+    fn the_cycle_time_comes_from_the_packets_and_a_bad_one_fails_the_cycle() {
+        let mut s = source();
+        let q = [0.0, 0.5, 0.0, -1.0, 0.0, 0.6, 0.0];
+        let mut m = measurement(LinkPhase::Command, q);
+        m.cycle = 0.001;
+        assert!(s.on_measurement(&m).is_some());
+        assert_eq!(s.stepper().controller().params().period, 0.001);
+        m.cycle = 0.5;
+        assert_eq!(s.on_measurement(&m), None);
+        assert_eq!(s.stats.failed_steps, 1);
+    }
+
+    #[test]
+    fn only_seven_joint_robots_are_driven() {
+        let joint = |i: usize| {
+            format!(
+                r#"<link name="l{n}"/><joint name="j{n}" type="revolute"><parent link="l{i}"/><child link="l{n}"/><axis xyz="0 0 1"/><origin xyz="0 0 0.1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>"#,
+                n = i + 1
+            )
+        };
+        let urdf =
+            format!(r#"<robot name="two"><link name="l0"/>{}{}</robot>"#, joint(0), joint(1));
+        let toml = "format = 1\n[limits.acceleration]\n\"*\" = 2.0\n";
+        let config = tandem_model::RobotConfig::parse(toml, "two.toml").unwrap();
+        let model = RobotModel::from_parts(&urdf, Some((&config, "two.toml")), &Default::default())
+            .unwrap();
+        let c = Controller::new(model, ControllerParams::default(), Perception::Disabled).unwrap();
+        let err = ControllerSource::new(LiveController::new(c, NoInputs)).err().unwrap();
+        assert!(err.contains("7 joints"), "{err}");
     }
 }

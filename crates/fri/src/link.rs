@@ -55,6 +55,21 @@ impl LinkConfig {
         }
     }
 
+    /// The position and velocity limits of a robot description (7 joints), timeout
+    /// `stale_cycles`.
+    pub fn for_model(model: &tandem_model::RobotModel, stale_cycles: u32) -> Result<Self, String> {
+        if model.dof() != JOINTS {
+            return Err(format!("FRI drives 7 joints; the robot has {}", model.dof()));
+        }
+        let joints = &model.joints;
+        Ok(Self {
+            q_min: std::array::from_fn(|j| joints[j].limits.lower),
+            q_max: std::array::from_fn(|j| joints[j].limits.upper),
+            v_max: std::array::from_fn(|j| joints[j].limits.velocity),
+            stale_cycles,
+        })
+    }
+
     /// Checks every bound: finite, `q_min < q_max`, `v_max > 0`, `stale_cycles ≥ 1`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         for j in 0..JOINTS {
@@ -149,6 +164,10 @@ pub trait JointCommandSource {
     fn on_stale(&mut self, age: Duration) {
         let _ = age;
     }
+
+    /// Called by the runner once the answer to a measurement has been sent: work that need not
+    /// delay the answer (bookkeeping, recording) goes here, before the next measurement.
+    fn after_answer(&mut self) {}
 }
 
 /// Why a datagram got no answer.

@@ -107,6 +107,7 @@ impl Runner {
                         } else {
                             self.link.record_send_error();
                         }
+                        source.after_answer();
                     }
                 }
                 Err(e) if is_transient(&e) => {}

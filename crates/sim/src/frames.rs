@@ -99,12 +99,14 @@ fn thread_count() -> usize {
 
 impl FrameFarm {
     /// Render threads for the scenario's cameras; `static_solids` are pre-rendered once per
-    /// camera and thread; `noise_seed` seeds every camera's noise table.
+    /// camera and thread; `noise_seed` seeds every camera's noise table. `background`: the
+    /// threads yield to everything else of the process (a real-time control loop beside them).
     pub fn new(
         specs: &[CameraSpec],
         static_solids: &[Solid],
         params: ProcessingParams,
         noise_seed: u64,
+        background: bool,
     ) -> Result<FrameFarm, DepthError> {
         params.validate()?;
         let build = || -> Result<Vec<Pipeline>, DepthError> {
@@ -136,6 +138,9 @@ impl FrameFarm {
             let thread = std::thread::Builder::new()
                 .name(format!("tandem-render-{i}"))
                 .spawn(move || {
+                    if background {
+                        lower_priority();
+                    }
                     loop {
                         // The lock is held only to take the next job.
                         let job = rx.lock().map_err(|_| ()).and_then(|r| r.recv().map_err(|_| ()));
@@ -179,21 +184,36 @@ impl FrameFarm {
 
     /// Waits for frame `index` of `camera` (launched before) and returns it.
     pub fn collect(&mut self, camera: usize, index: u64) -> Result<Frame, DepthError> {
+        self.take(camera, index, true).map(|f| f.expect("a blocking take returns a frame"))
+    }
+
+    /// Frame `index` of `camera` if it has been rendered, without waiting.
+    pub fn try_collect(&mut self, camera: usize, index: u64) -> Result<Option<Frame>, DepthError> {
+        self.take(camera, index, false)
+    }
+
+    fn take(&mut self, camera: usize, index: u64, wait: bool) -> Result<Option<Frame>, DepthError> {
         loop {
             if let Some(k) =
                 self.finished.iter().position(|(f, _)| f.camera == camera && f.index == index)
             {
                 let (frame, result) = self.finished.swap_remove(k);
                 self.in_flight -= 1;
-                return result.map(|()| frame);
+                return result.map(|()| Some(frame));
             }
             if self.in_flight == self.finished.len() {
                 return Err(DepthError::InvalidGeometry("frame collected but never launched"));
             }
-            let done = self
-                .done
-                .recv()
-                .map_err(|_| DepthError::InvalidGeometry("a render thread stopped"))?;
+            let done = if wait {
+                self.done.recv().map_err(|_| ())
+            } else {
+                match self.done.try_recv() {
+                    Ok(d) => Ok(d),
+                    Err(std::sync::mpsc::TryRecvError::Empty) => return Ok(None),
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => Err(()),
+                }
+            };
+            let done = done.map_err(|()| DepthError::InvalidGeometry("a render thread stopped"))?;
             self.finished.push(done);
         }
     }
@@ -205,6 +225,17 @@ impl Drop for FrameFarm {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
+    }
+}
+
+/// Lowers the calling thread's priority (nice +10 on Linux, where an unprivileged process may
+/// do so to its own threads); elsewhere nothing.
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain system calls on the calling thread's own id; a failure changes nothing.
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10);
     }
 }
 
@@ -247,14 +278,22 @@ mod tests {
 
     #[test]
     fn a_frame_is_the_same_whichever_thread_renders_it_and_in_any_order() {
-        let mut farm = FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7).unwrap();
+        let mut farm =
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, false).unwrap();
         // Eight frames in flight at once, collected in reverse order; then frame 3 again alone.
         for i in 0..8 {
             farm.launch(job(&farm, i, frame_seed(1, 0, i))).unwrap();
         }
         let frames: Vec<Frame> = (0..8).rev().map(|i| farm.collect(0, i).unwrap()).collect();
         farm.launch(job(&farm, 3, frame_seed(1, 0, 3))).unwrap();
-        let again = farm.collect(0, 3).unwrap();
+        let again = loop {
+            // Without waiting: nothing until it is rendered, then the frame once.
+            if let Some(f) = farm.try_collect(0, 3).unwrap() {
+                break f;
+            }
+            std::thread::yield_now();
+        };
+        assert!(farm.try_collect(0, 3).is_err());
         let third = &frames[4];
         assert_eq!(third.index, 3);
         assert_eq!(third.image, again.image);
@@ -271,7 +310,8 @@ mod tests {
 
     #[test]
     fn a_frame_never_launched_is_an_error_not_a_hang() {
-        let mut farm = FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7).unwrap();
+        let mut farm =
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, false).unwrap();
         assert!(farm.collect(0, 0).is_err());
         farm.launch(job(&farm, 0, 1)).unwrap();
         assert!(farm.collect(0, 1).is_err());

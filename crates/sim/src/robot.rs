@@ -94,6 +94,20 @@ impl SimRobot {
         self.violations
     }
 
+    /// Places the robot at `q` moving at `v` (an external robot's state after a re-sync):
+    /// the next command is checked from there.
+    pub fn resync(&mut self, q: &[f64], v: &[f64]) -> Result<(), RobotError> {
+        if q.len() != self.n || v.len() != self.n {
+            return Err(RobotError::Length { expected: self.n, got: q.len().min(v.len()) });
+        }
+        if !q.iter().chain(v).all(|x| x.is_finite()) {
+            return Err(RobotError::NotFinite);
+        }
+        self.q[..self.n].copy_from_slice(q);
+        self.v[..self.n].copy_from_slice(v);
+        Ok(())
+    }
+
     /// Moves to `command`, checking the bounds. Returns this cycle's violations.
     pub fn command(&mut self, command: &[f64]) -> Result<Violations, RobotError> {
         if command.len() != self.n {

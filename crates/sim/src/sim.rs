@@ -6,7 +6,9 @@
 use std::time::Instant;
 
 use nalgebra::Vector3;
-use tandem_control::{Controller, DepthInput, HeadSample, Perception, StepInput, StepOutput};
+use tandem_control::{
+    Controller, ControllerParams, DepthInput, HeadSample, Perception, StepInput, StepOutput,
+};
 use tandem_depth::{Capsule, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_model::{KinematicsData, MAX_DOF, forward_kinematics};
 
@@ -50,6 +52,10 @@ pub struct RunOptions {
     /// An endless live session (e.g. behind the operator interface): only the latest row is
     /// kept, no frames.
     pub live: bool,
+    /// Paced by the wall clock (an external robot, an operator interface): a depth frame that
+    /// is not rendered by its delivery time is delivered when it is ready, as from a late
+    /// camera driver, instead of stalling the cycle (runs are then not repeatable).
+    pub real_time: bool,
 }
 
 /// How long the joint history is kept \[s\] (frames are processed at their capture time).
@@ -103,6 +109,9 @@ pub struct Simulation {
     qd: [f64; MAX_DOF],
     last_progress: f64,
     wall: Instant,
+    /// The last cycle's `(index, time, step wall time)`, not yet recorded (see
+    /// [`Simulation::complete_cycle`]).
+    unrecorded: Option<(usize, f64, f64)>,
 }
 
 impl Simulation {
@@ -135,6 +144,7 @@ impl Simulation {
             &world.static_solids(),
             ProcessingParams::default(),
             seed,
+            options.real_time,
         )?;
         let mut cameras = Vec::new();
         for (i, (spec, cam)) in scenario.camera.iter().zip(farm.cameras()).enumerate() {
@@ -185,12 +195,33 @@ impl Simulation {
             qd: [0.0; MAX_DOF],
             last_progress: 0.0,
             wall: Instant::now(),
+            unrecorded: None,
         })
     }
 
     /// Simulated time of the next cycle \[s\].
     pub fn time(&self) -> f64 {
         self.k as f64 * self.controller.params().period
+    }
+
+    /// Changes the control period before the first cycle (e.g. to the cycle time a KRC's
+    /// packets dictate); the simulated duration stays.
+    pub fn set_period(&mut self, period: f64) -> Result<(), SimError> {
+        if self.k > 0 {
+            return Err(SimError::Scenario(
+                "the control period can change only before the first cycle".into(),
+            ));
+        }
+        let old = self.controller.params().period;
+        let params = ControllerParams { period, ..self.controller.params().clone() };
+        self.controller
+            .set_params(params)
+            .map_err(|e| SimError::Scenario(format!("controller.period: {e}")))?;
+        let q0: Vec<f64> = self.robot.q().to_vec();
+        self.robot = SimRobot::new(&self.world.model, &q0, period)?;
+        self.steps = (self.steps as f64 * old / period).round() as usize;
+        self.record.period = period;
+        Ok(())
     }
 
     /// Whether the scenario's duration has been simulated.
@@ -251,6 +282,7 @@ impl Simulation {
 
     /// Ends the run: its record, with the wall time.
     pub fn finish(mut self) -> Record {
+        self.complete_cycle();
         self.record.wall_time_s = self.wall.elapsed().as_secs_f64();
         self.record.violations = self.robot.violations();
         self.record
@@ -267,10 +299,21 @@ impl Simulation {
         q[..n].copy_from_slice(self.robot.q());
         let qd = self.qd;
         let command = self.cycle(&q[..n], &qd[..n])?;
+        self.complete_cycle();
         self.robot.command(command.q())?;
         self.qd[..n].copy_from_slice(command.qd());
         self.end_cycle();
         Ok(true)
+    }
+
+    /// Records the last cycle (its ground truth and row) if that is still to be done:
+    /// [`Simulation::step_measured`] leaves it for later so that a caller on a real-time link
+    /// can send the command first and call this while it waits for the next measurement. The
+    /// next cycle and [`Simulation::finish`] do it in any case.
+    pub fn complete_cycle(&mut self) {
+        if let Some((k, t, step_wall)) = self.unrecorded.take() {
+            self.record_cycle(k, t, step_wall);
+        }
     }
 
     /// One control period against an external robot: `q` and `qd` are its state at
@@ -284,6 +327,11 @@ impl Simulation {
                 expected: n,
                 got: q.len().min(qd.len()),
             }));
+        }
+        // A re-sync of the link moves the commanded state to the measured one: the bound
+        // checks continue from there (they check the controller's commands, not the jump).
+        if q.iter().zip(self.robot.q()).any(|(a, b)| (a - b).abs() > 1e-12) {
+            self.robot.resync(q, qd)?;
         }
         let command = self.cycle(q, qd)?;
         self.robot.command(command.q())?;
@@ -314,6 +362,7 @@ impl Simulation {
     /// Operator commands, sensors and the controller step of the cycle at [`Self::time`],
     /// with the robot at `q`, `qd`; records the cycle.
     fn cycle(&mut self, q: &[f64], qd: &[f64]) -> Result<StepOutput, SimError> {
+        self.complete_cycle();
         let t = self.time();
         self.operator_commands(t)?;
         self.head_samples(t);
@@ -336,8 +385,7 @@ impl Simulation {
         let head = self.head_override.as_ref().or(self.tracker.latest());
         let started = Instant::now();
         let out = *self.controller.step(&StepInput { t, q, qd, head, depth })?;
-        let step_wall = started.elapsed().as_secs_f64();
-        self.record_cycle(t, step_wall);
+        self.unrecorded = Some((self.k, t, started.elapsed().as_secs_f64()));
         Ok(out)
     }
 
@@ -432,7 +480,14 @@ impl Simulation {
                 if tc + cam.latency > t + 1e-12 {
                     break;
                 }
-                let frame = self.farm.collect(ci, index)?;
+                let frame = if self.options.real_time {
+                    match self.farm.try_collect(ci, index)? {
+                        Some(f) => f,
+                        None => break,
+                    }
+                } else {
+                    self.farm.collect(ci, index)?
+                };
                 let wrong = self.fault(FaultKind::WrongSizeFrame, tc, Some(ci));
                 let keep = self.options.keep_frame_every;
                 if ci == 0 && keep > 0 && index % keep as u64 == 0 && !self.options.live {
@@ -450,7 +505,7 @@ impl Simulation {
     }
 
     /// The cycle's row: the controller's diagnostics and the ground truth at `t`.
-    fn record_cycle(&mut self, t: f64, step_wall: f64) {
+    fn record_cycle(&mut self, k: usize, t: f64, step_wall: f64) {
         let model = &self.world.model;
         let (n, ncp) = (model.dof(), model.control_points.len());
         let params = self.controller.params();
@@ -469,7 +524,7 @@ impl Simulation {
         row.reachable = (diag.target - kin.shoulder(model)).norm() <= self.record.reach - 0.02;
         // Robot (at the state the controller was given) against the world.
         let (mut human, mut obstacles) = (f64::INFINITY, f64::INFINITY);
-        let k = if self.options.live { 0 } else { self.k };
+        let k = if self.options.live { 0 } else { k };
         let gt = self.record.gt_row_mut(k);
         gt.fill(f64::INFINITY);
         for i in 0..model.collision.len() {

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use tandem_control::{Controller, ControllerParams, Perception};
-use tandem_fri::controller::{ControllerSource, NoInputs};
+use tandem_fri::controller::{ControllerSource, LiveController, NoInputs};
 use tandem_fri::{Link, Runner};
 use tandem_model::RobotModel;
 
@@ -51,7 +51,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "tandem fri: no head tracker or camera is connected to this command: the controller holds the arm (stop mode) while the link runs"
     );
     let controller = Controller::new(model, params, Perception::Disabled)?;
-    let mut source = ControllerSource::new(controller, NoInputs).map_err(anyhow::Error::msg)?;
+    let mut source = ControllerSource::new(LiveController::new(controller, NoInputs))
+        .map_err(anyhow::Error::msg)?;
     let link =
         Link::new(source.link_config(args.stale_cycles)).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut runner =

@@ -1,7 +1,6 @@
 //! `tandem krc-sim`: a simulated KUKA KRC speaking FRI 1.x over UDP (`tandem_fri::krc`).
 
 use std::net::SocketAddr;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -19,7 +18,8 @@ pub struct Args {
     /// FRI cycle time in ms, 1–100.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100))]
     cycle_ms: u32,
-    /// Stop after this many cycles and print the report (0: run until killed).
+    /// Stop after this many cycles and print the report (0: until SIGINT or SIGTERM, which
+    /// also print it).
     #[arg(long, default_value_t = 0)]
     cycles: u64,
     /// Inject a fault, KIND@START[+LEN] in cycles, KIND one of drop, delay, duplicate, corrupt,
@@ -29,26 +29,38 @@ pub struct Args {
     /// Never start command mode (the KRL program stays in monitor mode).
     #[arg(long)]
     monitor_only: bool,
+    /// Initial joint positions in degrees, seven values separated by commas (default: the
+    /// LWR4's candle with the elbow bent, 0,0,0,90,0,0,0).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_name = "DEG,…")]
+    q0_deg: Option<Vec<f64>>,
     /// No progress line on stderr every second.
     #[arg(long)]
     quiet: bool,
 }
 
-/// Runs `tandem krc-sim`: prints the report (`key: value` lines) on stdout at the end.
+/// Runs `tandem krc-sim`: prints the report (`key: value` lines) on stdout at the end (after
+/// its cycles, or on SIGINT/SIGTERM).
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let cfg = KrcConfig {
+    let mut cfg = KrcConfig {
         cycles: (args.cycles > 0).then_some(args.cycles),
         faults: args.faults,
         auto_command: !args.monitor_only,
         ..KrcConfig::lwr4(Duration::from_millis(u64::from(args.cycle_ms)))
     };
+    if let Some(q0) = &args.q0_deg {
+        let q0: [f64; tandem_fri::JOINTS] = q0.as_slice().try_into().map_err(|_| {
+            anyhow::anyhow!("--q0-deg needs {} values, got {}", tandem_fri::JOINTS, q0.len())
+        })?;
+        cfg.q_init = q0.map(f64::to_radians);
+    }
     let sim = KrcSim::bind(args.bind, args.remote, cfg).context("starting the simulated KRC")?;
     if !args.quiet {
         eprintln!("krc-sim: {} → {} every {} ms", sim.local_addr()?, args.remote, args.cycle_ms);
     }
     let quiet = args.quiet;
+    let stop = crate::signals::stop_on_interrupt();
     let report = sim
-        .run(&AtomicBool::new(false), |r| {
+        .run(stop, |r| {
             if !quiet {
                 eprintln!(
                     "krc-sim: cycle {} answered {} missed {} cmd cycles {} drops {}",

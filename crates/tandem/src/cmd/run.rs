@@ -1,11 +1,21 @@
 //! `tandem run`: simulate a scenario and write its time series, summary, plots, recording and
-//! report (crate `tandem-sim`).
+//! report (crate `tandem-sim`). With `--fri-listen`, the simulated robot's place is taken by a
+//! KUKA KRC (real, or `tandem krc-sim`) over FRI: the world, the sensors and the controller run
+//! as in the simulator, one cycle per command packet, and the KRC's measured joint positions
+//! close the loop (docs/fri.md, "Experiments through FRI").
 
 use std::io::Write;
+use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use tandem_sim::{RunOptions, Scenario, Summary, output};
+use serde::Serialize;
+use tandem_control::StepOutput;
+use tandem_fri::controller::{ControllerSource, CycleStep};
+use tandem_fri::{JOINTS, Link, LinkConfig, Runner, RunnerHandle};
+use tandem_model::RobotModel;
+use tandem_sim::{RunOptions, Scenario, SimError, Simulation, Summary, output};
 
 /// Arguments of `tandem run`.
 #[derive(clap::Args)]
@@ -31,6 +41,17 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Drive a KRC over FRI instead of the simulated robot: listen for its measurement packets
+    /// here (e.g. 127.0.0.1:49938, with `tandem krc-sim` sending to it).
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub fri_listen: Option<SocketAddr>,
+    /// With `--fri-listen`: measurement timeout in cycles before the robot state is stale.
+    #[arg(long, default_value_t = 3)]
+    pub fri_stale_cycles: u32,
+    /// With `--fri-listen`: end the run (outputs written, exit status 1) when the KRC has sent
+    /// nothing for this many seconds after its first packet.
+    #[arg(long, default_value_t = 2.0)]
+    pub fri_timeout: f64,
 }
 
 fn progress(fraction: f64) {
@@ -49,8 +70,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         keep_frame_every: if args.no_mcap { 0 } else { 15 },
         progress: (!args.quiet).then_some(progress as fn(f64)),
         live: false,
+        real_time: args.fri_listen.is_some(),
     };
-    let record = tandem_sim::run(&scenario, &options).context("simulation")?;
+    let (record, link, ended_early) = match args.fri_listen {
+        None => (tandem_sim::run(&scenario, &options).context("simulation")?, None, None),
+        Some(addr) => {
+            let fri = FriOptions {
+                listen: addr,
+                stale_cycles: args.fri_stale_cycles,
+                timeout: Duration::from_secs_f64(args.fri_timeout.clamp(0.01, 3600.0)),
+            };
+            let (record, link, why) = run_through_fri(&scenario, &options, &fri)?;
+            (record, Some(link), why)
+        }
+    };
     if !args.quiet {
         progress(1.0);
         eprintln!();
@@ -60,6 +93,163 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let files = output::write_all(&record, &summary, &args.out, what)
         .with_context(|| format!("writing {}", args.out.display()))?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
+    let mut files = files;
+    if let Some(link) = link {
+        let json = serde_json::to_string_pretty(&link)?;
+        std::fs::write(args.out.join("link.json"), json.clone() + "\n")?;
+        files.push("link.json".to_owned());
+        println!("{json}");
+    }
     eprintln!("wrote {} in {}", files.join(", "), args.out.display());
-    Ok(())
+    match ended_early {
+        Some(why) => anyhow::bail!("the run ended early at {:.3} s: {why}", record.sim_time_s()),
+        None => Ok(()),
+    }
+}
+
+/// How `tandem run --fri-listen` meets the KRC.
+struct FriOptions {
+    listen: SocketAddr,
+    stale_cycles: u32,
+    timeout: Duration,
+}
+
+/// The simulated world around the controller, stepped once per FRI command cycle with the
+/// KRC's state; the run ends when the scenario does.
+struct LinkedSimulation {
+    sim: Simulation,
+    runner: RunnerHandle,
+    error: Option<SimError>,
+}
+
+impl CycleStep for LinkedSimulation {
+    fn model(&self) -> &RobotModel {
+        self.sim.controller().model()
+    }
+
+    fn follow_cycle(&mut self, cycle: f64) -> bool {
+        (self.sim.controller().params().period - cycle).abs() < 1e-6
+            || self.sim.set_period(cycle).is_ok()
+    }
+
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
+        if self.sim.finished() || self.error.is_some() {
+            self.runner.stop();
+            return None;
+        }
+        match self.sim.step_measured(q, qd) {
+            Ok(out) => Some(out),
+            Err(e) => {
+                self.error = Some(e);
+                self.runner.stop();
+                None
+            }
+        }
+    }
+
+    fn after_answer(&mut self) {
+        // Ground truth and the row of the cycle, once its command is on its way.
+        self.sim.complete_cycle();
+    }
+}
+
+/// The link's figures of a run through FRI (`link.json`).
+#[derive(Serialize)]
+struct LinkReport {
+    accepted: u64,
+    answered: u64,
+    lost: u64,
+    malformed: u64,
+    out_of_order: u64,
+    duplicates: u64,
+    command_cycles: u64,
+    monitor_cycles: u64,
+    resyncs: u64,
+    source_misses: u64,
+    clamped_cycles: u64,
+    stale_events: u64,
+    overruns: u64,
+    cycle_s: f64,
+    latency_median_s: Option<f64>,
+    latency_p99_s: Option<f64>,
+    latency_max_s: f64,
+    jitter_s: f64,
+    jitter_max_s: f64,
+    controller_resyncs: u64,
+    controller_failed_steps: u64,
+}
+
+/// Runs `scenario` with the KRC on the other end of the link; the reason when it ended before
+/// the scenario did (the KRC went silent, or SIGINT/SIGTERM).
+fn run_through_fri(
+    scenario: &Scenario,
+    options: &RunOptions,
+    fri: &FriOptions,
+) -> anyhow::Result<(tandem_sim::Record, LinkReport, Option<&'static str>)> {
+    let sim = Simulation::new(scenario, options).context("simulation")?;
+    let config = LinkConfig::for_model(sim.controller().model(), fri.stale_cycles)
+        .map_err(anyhow::Error::msg)?;
+    let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let listen = fri.listen;
+    let mut runner = Runner::bind(listen, link)
+        .with_context(|| format!("binding {listen} for the KRC's packets"))?;
+    let world = LinkedSimulation { sim, runner: runner.handle(), error: None };
+    let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
+    eprintln!("tandem run: waiting for the KRC's packets on {}", runner.local_addr()?);
+    let (handle, timeout) = (runner.handle(), fri.timeout);
+    let interrupted = crate::signals::stop_on_interrupt();
+    let watchdog = std::thread::spawn(move || {
+        let (mut seen, mut since) = (0, Instant::now());
+        while !handle.stopping() {
+            std::thread::sleep(Duration::from_millis(20));
+            let received = handle.stats().received;
+            let why = if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
+                Some("interrupted")
+            } else if received != seen {
+                (seen, since) = (received, Instant::now());
+                None
+            } else {
+                (seen > 0 && since.elapsed() > timeout).then_some("the KRC stopped sending")
+            };
+            if why.is_some() {
+                handle.stop();
+                return why;
+            }
+        }
+        None
+    });
+    runner.run(&mut source)?;
+    let ended_early = watchdog.join().unwrap_or(Some("the watchdog failed"));
+    let stats = source.stats;
+    let link = runner.into_link();
+    let world = source.into_stepper();
+    if let Some(e) = world.error {
+        return Err(e).context("simulation");
+    }
+    let s = *link.stats();
+    let h = link.latency();
+    let report = LinkReport {
+        accepted: s.accepted,
+        answered: s.answered,
+        lost: s.lost,
+        malformed: s.malformed,
+        out_of_order: s.out_of_order,
+        duplicates: s.duplicates,
+        command_cycles: s.command_cycles,
+        monitor_cycles: s.monitor_cycles,
+        resyncs: s.resyncs,
+        source_misses: s.source_misses,
+        clamped_cycles: s.clamped_cycles,
+        stale_events: s.stale_events,
+        overruns: s.overruns,
+        cycle_s: s.cycle_s,
+        latency_median_s: h.quantile(0.5).map(|d| d.as_secs_f64()),
+        latency_p99_s: h.quantile(0.99).map(|d| d.as_secs_f64()),
+        latency_max_s: h.max().as_secs_f64(),
+        jitter_s: s.jitter_s,
+        jitter_max_s: s.jitter_max_s,
+        controller_resyncs: stats.resyncs,
+        controller_failed_steps: stats.failed_steps,
+    };
+    Ok((world.sim.finish(), report, ended_early))
 }

@@ -1,0 +1,168 @@
+//! Experiment 1 through FRI, two real processes over loopback UDP: `tandem run --fri-listen`
+//! (the simulated operator, cameras, tracker and the controller) drives `tandem krc-sim` (the
+//! robot) at 5 ms and at 1 ms cycles. The late answers the KRC counts are allowed up to
+//! `TANDEM_FRI_MISS_TOLERANCE` (default 0.10) of the cycles, as in crates/fri/tests/loopback.rs:
+//! this machine runs other builds beside the tests; `TANDEM_FRI_MISS_TOLERANCE=0` on an idle
+//! machine demands none. The link-side counts are asserted exactly. A KRC that goes silent
+//! ends the run with an error, not a hang.
+
+mod common;
+
+use common::report_value;
+use std::net::UdpSocket;
+use std::process::{Command, Stdio};
+
+struct Outcome {
+    link: serde_json::Value,
+    summary: serde_json::Value,
+    krc: String,
+}
+
+fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
+    let lock =
+        std::fs::File::create(std::env::temp_dir().join("tandem-fri-loopback.lock")).unwrap();
+    lock.lock().unwrap();
+    let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let listen = format!("127.0.0.1:{port}");
+    let out = std::env::temp_dir().join(format!("tandem-fri-experiment-{cycle_ms}ms-{port}"));
+    let mut run = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["run", "experiment-1", "--quiet", "--no-plots", "--no-mcap", "--fri-listen"])
+        .arg(&listen)
+        .arg("--duration")
+        .arg(duration_s.to_string())
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The KRC starts once the run listens (it says so on stderr); the rest of stderr is kept.
+    let mut stderr = std::io::BufReader::new(run.stderr.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("waiting for the KRC") {
+        let mut line = String::new();
+        if std::io::BufRead::read_line(&mut stderr, &mut line).unwrap() == 0 {
+            panic!("tandem run ended before listening: {said}");
+        }
+        said += &line;
+    }
+    let rest = std::thread::spawn(move || {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut stderr, &mut s).map(|_| s).unwrap_or_default()
+    });
+    // The KRC starts where the scenario's robot does and runs until the run has ended, then
+    // stops on SIGTERM with its report.
+    let krc = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["krc-sim", "--remote", &listen, "--quiet", "--q0-deg=0,-20,0,90,0,-40,0"])
+        .arg(format!("--cycle-ms={cycle_ms}"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = run.wait().unwrap();
+    // SAFETY: a signal to the child this test started.
+    unsafe { libc::kill(krc.id() as libc::pid_t, libc::SIGTERM) };
+    let krc = krc.wait_with_output().unwrap();
+    assert!(status.success(), "{said}{}", rest.join().unwrap());
+    assert!(krc.status.success(), "{}", String::from_utf8_lossy(&krc.stderr));
+    let read = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(name)).unwrap()).unwrap()
+    };
+    let outcome = Outcome {
+        link: read("link.json"),
+        summary: read("summary.json"),
+        krc: String::from_utf8(krc.stdout).unwrap(),
+    };
+    let _ = std::fs::remove_dir_all(&out);
+    eprintln!("{}\n{}", outcome.link, outcome.krc);
+    outcome
+}
+
+fn miss_tolerance(cycles: f64) -> u64 {
+    let share: f64 = std::env::var("TANDEM_FRI_MISS_TOLERANCE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.10);
+    (share * cycles).floor() as u64
+}
+
+fn check(o: &Outcome, cycle_ms: u32, duration_s: f64) {
+    let link = |k: &str| o.link[k].as_u64().unwrap_or_else(|| panic!("{k} in {}", o.link));
+    let krc = |k: &str| report_value(&o.krc, k).parse::<f64>().unwrap();
+    let steps = (duration_s * 1000.0 / cycle_ms as f64).round();
+    // Every measurement the link accepted was answered; nothing lost, malformed or reordered.
+    assert_eq!(link("answered"), link("accepted"));
+    assert_eq!((link("lost"), link("malformed"), link("out_of_order")), (0, 0, 0));
+    // One simulated cycle per command packet: the whole scenario ran in command mode, at the
+    // KRC's cycle time taken from the packets.
+    assert!(link("command_cycles") as f64 >= steps, "{}", o.link);
+    assert!((o.link["cycle_s"].as_f64().unwrap() - cycle_ms as f64 / 1000.0).abs() < 1e-6);
+    let sim_time = o.summary["sim_time_s"].as_f64().unwrap();
+    assert!((sim_time - duration_s).abs() < 1e-6, "simulated {sim_time} s");
+    // The robot: no bound exceeded by the controller's commands, none outside the KRC's joint
+    // limits, no motion in monitor mode, the mirror exact.
+    let v = &o.summary["bound_violations"];
+    assert_eq!(
+        (v["position"].as_u64(), v["velocity"].as_u64(), v["acceleration"].as_u64()),
+        (Some(0), Some(0), Some(0))
+    );
+    assert_eq!(krc("limit_violations") + krc("mirror_mismatches"), 0.0);
+    assert_eq!(krc("max_monitor_motion_rad"), 0.0);
+    assert!(krc("late_answers") as u64 <= miss_tolerance(steps), "{}", o.krc);
+    // The controller followed the operator: the end-effector approached the target.
+    let e = o.summary["position_error"]["max_unobstructed_m"].as_f64().unwrap();
+    assert!(e.is_finite() && e < 0.5, "position error {e}");
+}
+
+#[test]
+fn experiment_1_drives_the_simulated_krc_at_5_ms() {
+    let o = experiment_through_fri(5, 12.0);
+    check(&o, 5, 12.0);
+}
+
+#[test]
+fn experiment_1_drives_the_simulated_krc_at_1_ms() {
+    let o = experiment_through_fri(1, 4.0);
+    check(&o, 1, 4.0);
+}
+
+#[test]
+fn a_krc_that_goes_silent_ends_the_run_with_an_error() {
+    let lock =
+        std::fs::File::create(std::env::temp_dir().join("tandem-fri-loopback.lock")).unwrap();
+    lock.lock().unwrap();
+    let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let listen = format!("127.0.0.1:{port}");
+    let out = std::env::temp_dir().join(format!("tandem-fri-silent-{port}"));
+    let mut run = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["run", "experiment-1", "--quiet", "--no-plots", "--no-mcap", "--fri-listen"])
+        .arg(&listen)
+        .args(["--fri-timeout", "0.5", "--out"])
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = std::io::BufReader::new(run.stderr.take().unwrap());
+    let mut said = String::new();
+    while !said.contains("waiting for the KRC") {
+        assert!(std::io::BufRead::read_line(&mut stderr, &mut said).unwrap() > 0, "{said}");
+    }
+    // 600 cycles of a KRC (3 s: monitor, then command mode), then silence.
+    let krc = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["krc-sim", "--remote", &listen, "--quiet", "--cycles=600", "--cycle-ms=5"])
+        .output()
+        .unwrap();
+    assert!(krc.status.success());
+    let status = run.wait().unwrap();
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
+    assert!(!status.success(), "the run must fail: {rest}");
+    assert!(rest.contains("the KRC stopped sending"), "{rest}");
+    // The partial run's outputs are written.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let t = summary["sim_time_s"].as_f64().unwrap();
+    assert!(t > 0.2 && t < 3.0, "simulated {t} s");
+    let _ = std::fs::remove_dir_all(&out);
+}
