@@ -19,6 +19,7 @@
 pub mod camera;
 pub mod frames;
 pub mod geometry;
+pub mod live;
 pub mod operator;
 pub mod output;
 pub mod record;

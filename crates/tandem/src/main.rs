@@ -32,6 +32,9 @@ enum Command {
     /// Be the FRI remote side of a KUKA LWR4 (or of `tandem krc-sim`): the controller answers
     /// every measurement packet with its joint position command.
     Fri(cmd::fri::Args),
+    /// Serve the operator interface (live 3-D view, mode menu, WebXR head input) while running
+    /// a scenario's controller (docs/interface.md).
+    Serve(cmd::serve::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -43,6 +46,7 @@ fn main() -> std::process::ExitCode {
         Command::KrcSim(args) => cmd::krc_sim::run(args),
         Command::Fri(args) => cmd::fri::run(args),
         Command::Run(args) => cmd::run::run(args),
+        Command::Serve(args) => cmd::serve::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -6,4 +6,5 @@ pub mod fri;
 pub mod kinematics;
 pub mod krc_sim;
 pub mod run;
+pub mod serve;
 pub mod sns;
