@@ -35,7 +35,13 @@ pub enum CalibrationError {
     /// The points are (nearly) on one line: the rotation about it is undetermined.
     #[error("the points are nearly collinear (spread {0:.4} m); touch three poses farther apart")]
     Degenerate(f64),
+    /// The pairs do not fit one rigid transform (a touch was off, or the robot moved).
+    #[error("the touches do not fit one rigid transform (RMS {0:.4} m); reset and touch again")]
+    Inconsistent(f64),
 }
+
+/// The largest RMS residual (m) a fit accepts.
+pub const MAX_RMS_M: f64 = 0.02;
 
 /// The smallest spread (second singular value of the centred points, m) a fit accepts.
 const MIN_SPREAD_M: f64 = 0.05;
@@ -82,17 +88,21 @@ impl Calibration {
         let cx = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
         let cw = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
         let mut h = Matrix3::zeros();
-        let mut spread = Matrix3::zeros();
+        let (mut spread_x, mut spread_w) = (Matrix3::zeros(), Matrix3::zeros());
         for (x, w) in pairs {
             h += (x - cx) * (w - cw).transpose();
-            spread += (x - cx) * (x - cx).transpose();
+            spread_x += (x - cx) * (x - cx).transpose();
+            spread_w += (w - cw) * (w - cw).transpose();
         }
-        let sv = spread.symmetric_eigenvalues();
-        let mut ev: Vec<f64> = sv.iter().copied().collect();
-        ev.sort_by(|a, b| b.total_cmp(a));
-        let second = (ev[1].max(0.0) / n).sqrt();
-        if second < MIN_SPREAD_M {
-            return Err(CalibrationError::Degenerate(second));
+        // The second largest spread of either point set: near 0 when the points are on a line.
+        let second = |m: Matrix3<f64>| {
+            let mut ev: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
+            ev.sort_by(|a, b| b.total_cmp(a));
+            (ev[1].max(0.0) / n).sqrt()
+        };
+        let spread = second(spread_x).min(second(spread_w));
+        if spread < MIN_SPREAD_M {
+            return Err(CalibrationError::Degenerate(spread));
         }
         let svd = h.svd(true, true);
         let (u, v_t) = (svd.u.expect("requested"), svd.v_t.expect("requested"));
@@ -103,6 +113,9 @@ impl Calibration {
         let rms = (pairs.iter().map(|(x, w)| (cal.to_world(x) - w).norm_squared()).sum::<f64>()
             / n)
             .sqrt();
+        if rms > MAX_RMS_M {
+            return Err(CalibrationError::Inconsistent(rms));
+        }
         Ok((cal, rms))
     }
 }
@@ -148,6 +161,23 @@ mod tests {
             Calibration::fit(&[p(0.0), p(0.5), p(1.0)]),
             Err(CalibrationError::Degenerate(_))
         ));
+        // Three touches of one still tool tip from points 0.5 m apart: the robot's side is
+        // degenerate.
+        let still = |x: f64, y: f64| (Vector3::new(x, y, 0.0), Vector3::new(0.1, 0.2, 0.3));
+        assert!(matches!(
+            Calibration::fit(&[still(0.0, 0.0), still(0.5, 0.0), still(0.0, 0.5)]),
+            Err(CalibrationError::Degenerate(_))
+        ));
+        // A mirrored set fits no rotation.
+        let mirror = |x: f64, y: f64, z: f64| (Vector3::new(x, y, z), Vector3::new(-x, y, z));
+        let pairs = [
+            mirror(0.0, 0.0, 0.0),
+            mirror(0.5, 0.0, 0.0),
+            mirror(0.0, 0.5, 0.0),
+            mirror(0.0, 0.0, 0.5),
+        ];
+        let r = Calibration::fit(&pairs);
+        assert!(matches!(r, Err(CalibrationError::Inconsistent(_))), "{r:?}");
     }
 
     proptest! {

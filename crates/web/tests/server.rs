@@ -1,0 +1,451 @@
+//! Every protocol rule against the real running server: a dry-run session (experiment-1's
+//! controller and scripted operator under the real-time runtime), real sockets, a real
+//! WebSocket client. Loopback only; the non-loopback token rule runs in a private network
+//! namespace the test creates (`unshare -rn`).
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+use tandem_web::{Limits, Server, ServerConfig};
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+type Client = WebSocket<MaybeTlsStream<TcpStream>>;
+
+fn web_root() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tandem-web-test-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("assets")).unwrap();
+    std::fs::write(dir.join("index.html"), "<!doctype html><title>t</title>").unwrap();
+    std::fs::write(dir.join("assets/app.js"), "console.log(1)").unwrap();
+    dir
+}
+
+fn start(bind: &str) -> Server {
+    let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
+    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    let config = ServerConfig {
+        bind: bind.parse().unwrap(),
+        web_root: web_root(),
+        limits: Limits::default(),
+    };
+    let server = Server::start(config, Box::new(session)).unwrap();
+    let t0 = Instant::now();
+    while !server.hub().ready() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "server never ready");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    server
+}
+
+fn http(addr: SocketAddr, request: &str) -> (u16, String) {
+    let mut s = TcpStream::connect(addr).unwrap();
+    s.write_all(request.as_bytes()).unwrap();
+    let mut bytes = Vec::new();
+    // A server that refuses a request may close before reading all of it (a reset): keep
+    // what arrived.
+    let _ = s.read_to_end(&mut bytes);
+    let out = String::from_utf8_lossy(&bytes).to_string();
+    let code = out.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    let body = out.split_once("\r\n\r\n").map(|(_, b)| b.to_string()).unwrap_or_default();
+    (code, body)
+}
+
+fn get(addr: SocketAddr, path: &str) -> (u16, String) {
+    http(addr, &format!("GET {path} HTTP/1.1\r\nHost: x\r\n\r\n"))
+}
+
+fn connect(addr: SocketAddr) -> Client {
+    let (ws, _) = tungstenite::connect(format!("ws://{addr}/ws")).unwrap();
+    if let MaybeTlsStream::Plain(s) = ws.get_ref() {
+        s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+    }
+    ws
+}
+
+fn send(ws: &mut Client, v: Value) {
+    ws.send(Message::text(v.to_string())).unwrap();
+}
+
+/// The next message that is not a `state` (or the next `state` when `want_state`), within 5 s.
+fn next(ws: &mut Client, want_state: bool) -> Value {
+    let t0 = Instant::now();
+    loop {
+        assert!(t0.elapsed() < Duration::from_secs(5), "no message");
+        match ws.read() {
+            Ok(Message::Text(t)) => {
+                let v: Value = serde_json::from_str(t.as_str()).unwrap();
+                if (v["type"] == "state") == want_state {
+                    return v;
+                }
+            }
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(e) => panic!("read: {e}"),
+        }
+    }
+}
+
+fn reply(ws: &mut Client) -> Value {
+    next(ws, false)
+}
+
+/// The first `state` satisfying `pred` within `secs`.
+fn state_where(ws: &mut Client, secs: f64, pred: impl Fn(&Value) -> bool) -> Value {
+    let t0 = Instant::now();
+    loop {
+        let s = next(ws, true);
+        if pred(&s) {
+            return s;
+        }
+        assert!(t0.elapsed().as_secs_f64() < secs, "no state matched; last: {s}");
+    }
+}
+
+fn greeted(addr: SocketAddr) -> Client {
+    let mut ws = connect(addr);
+    send(&mut ws, json!({"type": "hello", "version": 1}));
+    let w = reply(&mut ws);
+    assert_eq!(w["type"], "welcome", "{w}");
+    ws
+}
+
+#[test]
+fn http_serves_the_page_health_and_nothing_outside_the_root() {
+    let server = start("127.0.0.1:0");
+    let addr = server.local_addr();
+    assert_eq!(get(addr, "/healthz"), (200, "ok\n".into()));
+    let (code, body) = get(addr, "/");
+    assert_eq!(code, 200);
+    assert!(body.contains("<title>t</title>"));
+    assert_eq!(get(addr, "/assets/app.js").0, 200);
+    assert_eq!(get(addr, "/missing.js").0, 404);
+    assert_eq!(get(addr, "/../Cargo.toml").0, 404);
+    assert_eq!(get(addr, "/%2e%2e/Cargo.toml").0, 404);
+    assert_eq!(http(addr, "POST / HTTP/1.1\r\nHost: x\r\n\r\n").0, 405);
+    assert_eq!(http(addr, "garbage\r\n\r\n").0, 400);
+    assert_eq!(get(addr, "/ws").0, 400, "a plain GET of /ws is not an upgrade");
+    // A request head larger than the limit is refused, and the server still answers.
+    let huge = format!("GET / HTTP/1.1\r\nX: {}\r\n\r\n", "a".repeat(20_000));
+    assert_eq!(http(addr, &huge).0, 400);
+    assert_eq!(get(addr, "/healthz").0, 200);
+    assert!(server.url().starts_with("http://127.0.0.1:"));
+    assert!(server.token().is_none(), "loopback binds need no token");
+}
+
+#[test]
+fn hello_welcome_then_versioned_state_snapshots() {
+    let server = start("127.0.0.1:0");
+    let mut ws = connect(server.local_addr());
+    // Nothing before hello.
+    send(&mut ws, json!({"type": "ping", "id": 1}));
+    assert_eq!(reply(&mut ws)["code"], "hello_required");
+    send(&mut ws, json!({"type": "hello", "version": 1}));
+    let w = reply(&mut ws);
+    assert_eq!(w["version"], 1);
+    assert_eq!(w["can_control"], true);
+    assert_eq!(w["token_required"], false);
+    assert_eq!(w["limits"]["max_message_bytes"], 4096);
+    let s = next(&mut ws, true);
+    assert_eq!(s["version"], 1);
+    let model = tandem_model::RobotModel::builtin("lwr4").unwrap();
+    assert_eq!(s["robot"].as_array().unwrap().len(), model.collision.len());
+    assert_eq!(s["q"].as_array().unwrap().len(), 7);
+    for key in ["target", "ee", "repulsion", "planned", "sphere", "ssm", "errors", "calibration"] {
+        assert!(!s[key].is_null(), "state has {key}");
+    }
+    assert!(!s["operator"].as_array().unwrap().is_empty(), "the scripted operator is drawn");
+    // Snapshots keep coming at about the state rate.
+    let t0 = Instant::now();
+    let first = s["seq"].as_u64().unwrap();
+    let later = state_where(&mut ws, 5.0, |v| v["seq"].as_u64().unwrap() >= first + 15);
+    let rate = (later["seq"].as_u64().unwrap() - first) as f64 / t0.elapsed().as_secs_f64();
+    assert!(rate > 10.0 && rate < 45.0, "{rate} Hz");
+}
+
+#[test]
+fn a_wrong_version_is_refused_and_closed() {
+    let server = start("127.0.0.1:0");
+    let mut ws = connect(server.local_addr());
+    send(&mut ws, json!({"type": "hello", "version": 99}));
+    assert_eq!(reply(&mut ws)["code"], "unsupported_version");
+    let t0 = Instant::now();
+    loop {
+        match ws.read() {
+            Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => break,
+            Err(tungstenite::Error::Io(e))
+                if e.kind() != std::io::ErrorKind::WouldBlock
+                    && e.kind() != std::io::ErrorKind::TimedOut =>
+            {
+                break;
+            }
+            _ => assert!(t0.elapsed() < Duration::from_secs(5), "not closed"),
+        }
+    }
+}
+
+#[test]
+fn malformed_unknown_binary_and_oversized_messages_are_rejected_without_harm() {
+    let server = start("127.0.0.1:0");
+    let addr = server.local_addr();
+    let mut ws = greeted(addr);
+    let bad = [
+        ("{not json", "malformed"),
+        (r#"{"type":"launch_missiles"}"#, "unknown_type"),
+        (r#"{"type":"command","id":1,"mode":"dance"}"#, "malformed"),
+        (r#"{"type":"command","id":2}"#, "malformed"),
+        (r#"{"type":"command","id":3,"theta_d_deg":200}"#, "invalid"),
+        (r#"{"type":"head","t_ms":1,"position":[0,1],"orientation":[0,0,0,1]}"#, "malformed"),
+    ];
+    for (text, code) in bad {
+        ws.send(Message::text(text)).unwrap();
+        let r = reply(&mut ws);
+        assert_eq!(r["type"], "error", "{text}");
+        assert_eq!(r["code"], code, "{text}: {r}");
+    }
+    ws.send(Message::binary(vec![1u8, 2, 3])).unwrap();
+    assert_eq!(reply(&mut ws)["code"], "malformed");
+    // Still served after all that.
+    send(&mut ws, json!({"type": "ping", "id": 7}));
+    assert_eq!(reply(&mut ws), json!({"type": "pong", "id": 7}));
+    // The controller is untouched: still following at 5°.
+    let s = next(&mut ws, true);
+    assert_eq!(
+        (s["requested_mode"].as_str(), s["theta_d_deg"].as_f64()),
+        (Some("follow"), Some(5.0))
+    );
+    // Oversized: the connection is closed with "message too big"; the server lives on.
+    let big = format!(r#"{{"type":"ping","id":1,"pad":"{}"}}"#, "x".repeat(10_000));
+    let _ = ws.send(Message::text(big));
+    let t0 = Instant::now();
+    let closed = loop {
+        match ws.read() {
+            Ok(Message::Close(f)) => break f.map(|f| u16::from(f.code)),
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => break None,
+        }
+        assert!(t0.elapsed() < Duration::from_secs(5), "not closed");
+    };
+    assert_eq!(closed, Some(1009));
+    assert!(server.hub().rejected.load(std::sync::atomic::Ordering::Relaxed) >= 8);
+    let mut again = greeted(addr);
+    send(&mut again, json!({"type": "ping", "id": 8}));
+    assert_eq!(reply(&mut again)["type"], "pong");
+}
+
+#[test]
+fn commands_are_acknowledged_with_the_applied_state_seen_by_every_page() {
+    let server = start("127.0.0.1:0");
+    let addr = server.local_addr();
+    let (mut a, mut b) = (greeted(addr), greeted(addr));
+    send(&mut a, json!({"type": "command", "id": 11, "mode": "circle"}));
+    let ack = reply(&mut a);
+    assert_eq!(
+        ack,
+        json!({"type": "ack", "id": 11, "applied": {"mode": "circle", "theta_d_deg": 5.0}})
+    );
+    state_where(&mut b, 3.0, |s| s["requested_mode"] == "circle" && s["mode"] == "circle");
+    send(&mut b, json!({"type": "command", "id": 12, "theta_d_deg": 90}));
+    assert_eq!(reply(&mut b)["applied"], json!({"mode": "circle", "theta_d_deg": 90.0}));
+    state_where(&mut a, 3.0, |s| s["theta_d_deg"] == 90.0);
+    // Stop freezes the target and the pointing axis (at 90° the relaxed pointing task is
+    // satisfied): the joints come to rest. The approach of the frozen target takes seconds.
+    send(&mut a, json!({"type": "command", "id": 13, "mode": "stop"}));
+    assert_eq!(reply(&mut a)["applied"]["mode"], "stop");
+    let rest = state_where(&mut b, 20.0, |s| {
+        s["qd"].as_array().unwrap().iter().all(|v| v.as_f64().unwrap().abs() < 0.005)
+    });
+    assert_eq!(rest["mode"], "stop");
+}
+
+#[test]
+fn each_connection_is_rate_limited() {
+    let server = start("127.0.0.1:0");
+    let mut ws = greeted(server.local_addr());
+    for id in 0..25 {
+        send(&mut ws, json!({"type": "command", "id": id, "mode": "follow"}));
+    }
+    let (mut acks, mut limited) = (0, 0);
+    for _ in 0..25 {
+        let r = reply(&mut ws);
+        match (r["type"].as_str(), r["code"].as_str()) {
+            (Some("ack"), _) => acks += 1,
+            (Some("error"), Some("rate_limited")) => limited += 1,
+            _ => panic!("{r}"),
+        }
+    }
+    assert_eq!(acks + limited, 25);
+    assert!((10..=12).contains(&acks), "{acks} acks: the burst is 10 commands");
+    // Pings have a bucket of their own: the command limit does not starve them.
+    send(&mut ws, json!({"type": "ping", "id": 99}));
+    assert_eq!(reply(&mut ws)["type"], "pong");
+}
+
+/// Quaternion `[x, y, z, w]` of a turn by `angle` about the reference space's y (up).
+fn yaw(angle: f64) -> [f64; 4] {
+    [0.0, (angle / 2.0).sin(), 0.0, (angle / 2.0).cos()]
+}
+
+fn stream_head(
+    ws: &mut Client,
+    t_ms: &mut f64,
+    position: [f64; 3],
+    orientation: [f64; 4],
+    n: usize,
+) {
+    for _ in 0..n {
+        *t_ms += 20.0;
+        send(
+            ws,
+            json!({"type": "head", "t_ms": *t_ms, "position": position, "orientation": orientation}),
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn the_head_stream_becomes_the_head_input_and_the_target_follows_it() {
+    let server = start("127.0.0.1:0");
+    let addr = server.local_addr();
+    let (mut xr, mut other) = (greeted(addr), greeted(addr));
+    let mut t_ms = 1000.0;
+    stream_head(&mut xr, &mut t_ms, [0.0, 1.6, 0.0], yaw(0.0), 10);
+    // The default calibration: the operator's start point (1.35, 0) on the floor (z = −0.8),
+    // facing the robot along −x.
+    let s = state_where(&mut other, 3.0, |s| {
+        s["head_source"] == "xr" && s["head_status"] == "tracking"
+    });
+    let head: Vec<f64> =
+        s["head"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let expected = [1.35, 0.0, 0.8];
+    for k in 0..3 {
+        assert!((head[k] - expected[k]).abs() < 1e-6, "{head:?}");
+    }
+    let los = &s["line_of_sight"];
+    assert!((los[0].as_f64().unwrap() + 1.0).abs() < 1e-6, "looking along −x: {los}");
+    // Step to the operator's left (−x of the reference space → −y of W) and turn: the target
+    // follows: it lies d in front of the face along the new line of sight.
+    let before: Vec<f64> =
+        s["target"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    stream_head(&mut xr, &mut t_ms, [-0.3, 1.6, 0.0], yaw(0.3), 25);
+    let s = state_where(&mut other, 3.0, |s| {
+        (s["head"][1].as_f64().unwrap() + 0.3).abs() < 1e-6 && s["head_status"] == "tracking"
+    });
+    let after: Vec<f64> =
+        s["target"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(after[1] < before[1] - 0.1, "target moved toward −y: {before:?} → {after:?}");
+    // Another page cannot take the head over meanwhile.
+    send(
+        &mut other,
+        json!({"type": "head", "t_ms": 1.0, "position": [0, 1.6, 0], "orientation": [0, 0, 0, 1]}),
+    );
+    assert_eq!(reply(&mut other)["code"], "head_owned");
+    // A bad quaternion is rejected by the controller's head rules like any head input: the
+    // head is no longer tracking.
+    stream_head(&mut xr, &mut t_ms, [-0.3, 1.6, 0.0], [0.0, 0.0, 0.0, 2.0], 10);
+    state_where(&mut other, 3.0, |s| s["head_status"] != "tracking");
+    // When the streaming page stops, its last pose goes stale: holding, then lost (stop).
+    stream_head(&mut xr, &mut t_ms, [-0.3, 1.6, 0.0], yaw(0.3), 10);
+    let s = state_where(&mut other, 5.0, |s| s["head_status"] == "lost");
+    assert!(s["warnings"].as_array().unwrap().contains(&json!("stale_tracker")));
+    assert_eq!(s["mode"], "stop");
+    // Releasing gives the head back to the session (the scripted operator).
+    send(&mut xr, json!({"type": "head_release"}));
+    state_where(&mut other, 3.0, |s| {
+        s["head_source"] == "session" && s["head_status"] == "tracking"
+    });
+}
+
+#[test]
+fn calibration_points_fit_the_headset_transform() {
+    let server = start("127.0.0.1:0");
+    let mut ws = greeted(server.local_addr());
+    send(&mut ws, json!({"type": "calibration_point", "position": [0.0, 1.0, -0.5]}));
+    assert_eq!(reply(&mut ws), json!({"type": "calibration_ack", "points": 1, "rms_m": null}));
+    // Three touches 0.5 m apart of a tool tip that moved only centimetres do not fit a rigid
+    // transform: refused, the calibration in use is kept.
+    send(&mut ws, json!({"type": "calibration_point", "position": [0.5, 1.0, -0.5]}));
+    assert_eq!(reply(&mut ws)["points"], 2);
+    send(&mut ws, json!({"type": "calibration_point", "position": [0.0, 1.5, -0.5]}));
+    let r = reply(&mut ws);
+    assert_eq!(r["code"], "invalid", "{r}");
+    send(&mut ws, json!({"type": "calibration_reset"}));
+    let s = next(&mut ws, true);
+    assert_eq!(s["calibration"]["points"], 0);
+}
+
+/// The non-loopback rule: the test re-runs itself in a new user and network namespace
+/// (nothing leaves it), binds 192.0.2.10 (a documentation address on the namespace's own
+/// loopback device) and checks that without the token a page is view-only.
+#[test]
+fn without_the_token_a_non_loopback_bind_is_view_only() {
+    const INNER: &str = "TANDEM_WEB_IN_NETNS";
+    const NAME: &str = "without_the_token_a_non_loopback_bind_is_view_only";
+    if std::env::var_os(INNER).is_none() {
+        let exe = std::env::current_exe().unwrap();
+        let out = std::process::Command::new("unshare")
+            .args(["-rn", "--"])
+            .arg(exe)
+            .args(["--exact", NAME, "--nocapture", "--test-threads=1"])
+            .env(INNER, "1")
+            .output()
+            .expect("unshare (util-linux) runs the test in a private network namespace");
+        let text = String::from_utf8_lossy(&out.stdout).to_string()
+            + &String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && text.contains("1 passed"), "inner run failed:\n{text}");
+        return;
+    }
+    for args in [&["link", "set", "lo", "up"][..], &["addr", "add", "192.0.2.10/32", "dev", "lo"]] {
+        let ok = std::process::Command::new("ip").args(args).status().unwrap().success();
+        assert!(ok, "ip {args:?}");
+    }
+    let server = start("192.0.2.10:0");
+    let addr = server.local_addr();
+    let token = server.token().expect("a token on a non-loopback bind").to_string();
+    assert!(server.url().ends_with(&format!("/?token={token}")));
+    let mut ws = connect(addr);
+    send(&mut ws, json!({"type": "hello", "version": 1}));
+    let w = reply(&mut ws);
+    assert_eq!(
+        (w["can_control"].as_bool(), w["token_required"].as_bool()),
+        (Some(false), Some(true))
+    );
+    // View-only: the state arrives, every control message is refused.
+    next(&mut ws, true);
+    send(&mut ws, json!({"type": "command", "id": 1, "mode": "circle"}));
+    let r = reply(&mut ws);
+    assert_eq!((r["code"].as_str(), r["id"].as_u64()), (Some("unauthorized"), Some(1)));
+    send(
+        &mut ws,
+        json!({"type": "head", "t_ms": 1.0, "position": [0, 1.6, 0], "orientation": [0, 0, 0, 1]}),
+    );
+    assert_eq!(reply(&mut ws)["code"], "unauthorized");
+    send(&mut ws, json!({"type": "calibration_point", "position": [0, 1, 0]}));
+    assert_eq!(reply(&mut ws)["code"], "unauthorized");
+    let s = next(&mut ws, true);
+    assert_eq!(
+        (s["requested_mode"].as_str(), s["head_source"].as_str()),
+        (Some("follow"), Some("session"))
+    );
+    // A wrong token is no better.
+    let mut wrong = connect(addr);
+    send(&mut wrong, json!({"type": "hello", "version": 1, "token": "0".repeat(32)}));
+    assert_eq!(reply(&mut wrong)["can_control"], false);
+    // With the token: control.
+    let mut ok = connect(addr);
+    send(&mut ok, json!({"type": "hello", "version": 1, "token": token}));
+    assert_eq!(reply(&mut ok)["can_control"], true);
+    send(&mut ok, json!({"type": "command", "id": 2, "mode": "circle"}));
+    assert_eq!(reply(&mut ok)["applied"]["mode"], "circle");
+}
