@@ -9,6 +9,7 @@
 //! - [`calibration`]: headset reference space → robot world, and viewer pose → head sample;
 //! - [`session`]: the [`Session`] trait, its driver thread and the hub connections share;
 //! - [`state`]: the `state` snapshot every page receives;
+//! - [`sim_session`]: the simulated session (a scenario in real time, looped);
 //! - [`runtime_session`]: the live-inputs session over the real-time runtime;
 //! - [`server`]: HTTP (page, `/healthz`) and WebSocket on std sockets.
 
@@ -19,6 +20,7 @@ pub mod protocol;
 pub mod runtime_session;
 pub mod server;
 pub mod session;
+pub mod sim_session;
 pub mod state;
 
 pub use calibration::Calibration;

@@ -25,13 +25,16 @@ fn web_root() -> PathBuf {
 
 fn start(bind: &str) -> Server {
     let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
-    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    start_with(bind, Box::new(tandem_web::runtime_session::dry_run(&scenario).unwrap()))
+}
+
+fn start_with(bind: &str, session: Box<dyn tandem_web::Session>) -> Server {
     let config = ServerConfig {
         bind: bind.parse().unwrap(),
         web_root: web_root(),
         limits: Limits::default(),
     };
-    let server = Server::start(config, Box::new(session)).unwrap();
+    let server = Server::start(config, session).unwrap();
     let t0 = Instant::now();
     while !server.hub().ready() {
         assert!(t0.elapsed() < Duration::from_secs(10), "server never ready");
@@ -380,9 +383,10 @@ fn calibration_points_fit_the_headset_transform() {
     send(&mut ws, json!({"type": "calibration_point", "position": [0.0, 1.5, -0.5]}));
     let r = reply(&mut ws);
     assert_eq!(r["code"], "invalid", "{r}");
+    let s = state_where(&mut ws, 3.0, |s| s["calibration"]["points"] == 2);
+    assert_eq!(s["calibration"]["rms_m"], Value::Null, "no fit yet");
     send(&mut ws, json!({"type": "calibration_reset"}));
-    let s = next(&mut ws, true);
-    assert_eq!(s["calibration"]["points"], 0);
+    state_where(&mut ws, 3.0, |s| s["calibration"]["points"] == 0);
 }
 
 /// The non-loopback rule: the test re-runs itself in a new user and network namespace
@@ -448,4 +452,31 @@ fn without_the_token_a_non_loopback_bind_is_view_only() {
     assert_eq!(reply(&mut ok)["can_control"], true);
     send(&mut ok, json!({"type": "command", "id": 2, "mode": "circle"}));
     assert_eq!(reply(&mut ok)["applied"]["mode"], "circle");
+}
+
+#[test]
+fn the_simulated_session_streams_depth_points_obstacles_and_takes_commands() {
+    let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
+    let session = tandem_web::sim_session::SimSession::new(&scenario).unwrap();
+    let server = start_with("127.0.0.1:0", Box::new(session));
+    let mut ws = greeted(server.local_addr());
+    let s = state_where(&mut ws, 10.0, |s| !s["depth_points"].as_array().unwrap().is_empty());
+    assert_eq!(s["session"], "simulation");
+    let pts = s["depth_points"].as_array().unwrap();
+    assert_eq!(pts.len() % 4, 0, "x, y, z, risk per point");
+    assert!(pts.len() / 4 <= tandem_web::sim_session::MAX_DEPTH_POINTS);
+    assert!(pts.chunks(4).all(|p| (0.0..=1.0).contains(&p[3].as_f64().unwrap())));
+    assert!(!s["obstacles"].as_array().unwrap().is_empty());
+    assert!(!s["control_points"][0]["r"].is_null());
+    send(&mut ws, json!({"type": "command", "id": 1, "mode": "circle", "theta_d_deg": 90}));
+    assert_eq!(reply(&mut ws)["applied"], json!({"mode": "circle", "theta_d_deg": 90.0}));
+    state_where(&mut ws, 3.0, |s| {
+        s["mode"] == "circle" && !s["circle"].as_array().unwrap().is_empty()
+    });
+    // Real time: the simulated clock keeps up with the wall clock (within the lag bound).
+    // (Consecutive snapshots, published at the state rate: 45 of them span 1.5 s.)
+    let (t0, w0) = (next(&mut ws, true)["t"].as_f64().unwrap(), Instant::now());
+    let t1 = (0..45).map(|_| next(&mut ws, true)["t"].as_f64().unwrap()).last().unwrap();
+    let rate = (t1 - t0) / w0.elapsed().as_secs_f64();
+    assert!(rate > 0.5 && rate < 1.2, "simulated/wall time {rate}");
 }

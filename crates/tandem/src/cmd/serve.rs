@@ -21,21 +21,29 @@ pub struct Args {
     /// The built page (default: web/dist of the source tree).
     #[arg(long)]
     pub web_root: Option<PathBuf>,
+    /// Run the controller under the real-time runtime (the live-inputs path) with the
+    /// simulated robot as its robot port and the scenario's scripted operator, without depth
+    /// sensing, instead of the full simulation.
+    #[arg(long)]
+    pub runtime: bool,
 }
 
 /// Runs `tandem serve` until the process is stopped.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
-    let session = tandem_web::runtime_session::dry_run(&scenario)
-        .map_err(anyhow::Error::msg)
-        .context("starting the session")?;
+    let session: Box<dyn tandem_web::Session> = if args.runtime {
+        Box::new(tandem_web::runtime_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
+    } else {
+        Box::new(tandem_web::sim_session::SimSession::new(&scenario).map_err(anyhow::Error::msg)?)
+    };
     let config = ServerConfig {
         bind: args.bind,
         web_root: args.web_root.unwrap_or_else(tandem_web::default_web_root),
         limits: Limits::default(),
     };
-    let server = Server::start(config, Box::new(session))?;
-    println!("tandem serve: {} on {}", scenario.name, server.url());
+    let server = Server::start(config, session).context("starting the server")?;
+    let kind = if args.runtime { "runtime, simulated robot" } else { "simulation" };
+    println!("tandem serve: {} ({kind}) on {}", scenario.name, server.url());
     if let Some(token) = server.token() {
         println!("tandem serve: token {token} (needed for commands and the head stream)");
     }
