@@ -183,6 +183,8 @@ world.add(cloud);
 
 function updateScene(s) {
   robot.update(s.robot);
+  // In XR the operator is the person wearing the headset: their simulated body is not drawn.
+  operator.group.visible = !renderer.xr.isPresenting;
   operator.update(s.operator);
   obstacles.update(s.obstacles);
   target.position.copy(v3(s.target));
@@ -265,6 +267,7 @@ function onState(s) {
   });
   updateScene(s);
   xrMenu?.highlight(s);
+  dirty = true;
 }
 
 function drawPlots() {
@@ -386,6 +389,9 @@ async function offerXr() {
     xrSession = session;
     tandem.xr = { mode, presenting: true };
     renderer.xr.enabled = true;
+    // `?xr_scale=0.5` renders at a fraction of the headset's resolution (slow devices).
+    const scale = Number(params.get('xr_scale'));
+    if (scale > 0 && scale <= 1) renderer.xr.setFramebufferScaleFactor(scale);
     renderer.xr.setReferenceSpaceType('local-floor');
     await renderer.xr.setSession(session);
     if (mode === 'immersive-ar') scene.background = null;
@@ -409,6 +415,7 @@ async function offerXr() {
 
 // Streams the viewer pose of each XR frame as the head input (throttled to the rate limit).
 function streamHead(time, frame) {
+  if (tandem.xr) tandem.xr.frames = (tandem.xr.frames ?? 0) + 1;
   const ref = renderer.xr.getReferenceSpace();
   const pose = ref && frame.getViewerPose(ref);
   if (!pose || time - lastHeadSent < HEAD_MIN_INTERVAL_MS) return;
@@ -425,13 +432,18 @@ function resize() {
   camera.aspect = w / h;
   camera.updateProjectionMatrix();
 }
-window.addEventListener('resize', resize);
+window.addEventListener('resize', () => { resize(); dirty = true; });
 resize();
 let lastPlot = 0;
+// On a desktop, a frame is drawn only when something changed (a snapshot, the camera); in XR
+// every frame.
+let dirty = true;
+orbit.addEventListener('change', () => { dirty = true; });
 renderer.setAnimationLoop((time, frame) => {
   if (frame) streamHead(time, frame);
   else orbit.update();
-  renderer.render(scene, camera);
+  if (frame || dirty) renderer.render(scene, camera);
+  dirty = false;
   if (time - lastPlot > 100) { lastPlot = time; drawPlots(); }
 });
 connect();

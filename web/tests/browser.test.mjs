@@ -1,0 +1,132 @@
+// End-to-end tests in a real browser against a real `tandem serve` (simulated session of
+// experiment-1): the desktop view and panel, then the WebXR mode under the IWER emulator.
+// Run by scripts/test-web, which starts the server and sets TANDEM_URL.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import { fileURLToPath } from 'node:url';
+import { launch, open, listener, state, waitState, pixelStats } from './harness.mjs';
+
+const IWER = fileURLToPath(new URL('../dist/test/iwer.js', import.meta.url));
+let desktop, page, second, observer;
+
+before(async () => {
+  desktop = await launch();
+  page = await open(desktop);
+  // What the server sends every page (the state read back in the tests): a second app page
+  // for the shared highlight, and a plain protocol client.
+  second = await open(desktop);
+  observer = await listener(desktop);
+});
+after(async () => { await desktop?.close(); });
+
+const maxAbs = (v) => Math.max(...v.map(Math.abs));
+
+test('the page loads and the 3-D canvas is not blank', async () => {
+  await page.waitForTimeout(1000);
+  const shot = await page.locator('#view canvas').screenshot();
+  const s = await pixelStats(page, shot);
+  assert.ok(s.pixels > 100000, `canvas of ${s.pixels} pixels`);
+  assert.ok(s.std > 12, `luminance std ${s.std.toFixed(1)}: an empty canvas is flat`);
+  assert.ok(s.colours > 200, `${s.colours} distinct colours`);
+  const welcome = await page.evaluate(() => window.tandem.welcome);
+  assert.equal(welcome.version, 1);
+  assert.equal(welcome.can_control, true, 'loopback: the page may control');
+});
+
+test('the robot moves between two screenshots', async () => {
+  const [s0, shot0] = [await state(page), await page.locator('#view canvas').screenshot()];
+  await page.waitForTimeout(1500);
+  const [s1, shot1] = [await state(page), await page.locator('#view canvas').screenshot()];
+  const st = await pixelStats(page, shot0, shot1);
+  assert.ok(st.changed > 0.002, `${(100 * st.changed).toFixed(2)} % of the pixels changed`);
+  const dq = maxAbs(s1.q.map((q, i) => q - s0.q[i]));
+  assert.ok(dq > 1e-3, `joints moved ${dq} rad between the screenshots`);
+});
+
+test('clicking circle puts the controller in circle mode (read back from the server)', async () => {
+  await page.click('button[data-mode="circle"]');
+  const s = await waitState(observer, (s) => s.requested_mode === 'circle' && s.mode === 'circle');
+  assert.ok(s.circle.length > 10, 'the circle path is sent');
+  await page.waitForFunction(() => document.querySelector('button[data-mode="circle"]').classList.contains('active'));
+  const acks = await page.evaluate(() => window.tandem.acks);
+  assert.equal(acks.at(-1).applied.mode, 'circle');
+  // Every page shows the same choice highlighted.
+  await second.waitForFunction(() => document.querySelector('button[data-mode="circle"]').classList.contains('active'));
+});
+
+test('the 90° toggle changes the pointing set-point', async () => {
+  const before = await state(observer);
+  assert.equal(before.theta_d_deg, 5);
+  await page.click('button[data-theta="90"]');
+  await waitState(observer, (s) => s.theta_d_deg === 90);
+  await page.waitForFunction(() => document.querySelector('button[data-theta="90"]').classList.contains('active'));
+});
+
+test('stop brings the robot to rest', async () => {
+  await page.click('button[data-mode="stop"]');
+  await waitState(observer, (s) => s.requested_mode === 'stop');
+  // Target and pointing axis frozen (at 90° the pointing task is satisfied): the joints settle.
+  const s = await waitState(observer, (s) => maxAbs(s.qd) < 0.005, 30000);
+  assert.equal(s.mode, 'stop');
+});
+
+test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigger on the menu', async () => {
+  // The desktop pages stop drawing (two cores: one renderer at a time).
+  await page.close();
+  await second.close();
+  const xr = await launch();
+  try {
+    await xr.addInitScript({ path: IWER });
+    const p = await open(xr);
+    await p.waitForSelector('#xr:not([hidden])', { timeout: 10000 });
+    await p.evaluate(() => { window.__xrDevice.position.set(0, 1.6, 0); window.__xrDevice.quaternion.set(0, 0, 0, 1); });
+    await p.click('#xr');
+    await p.waitForFunction(() => window.tandem.xr?.presenting, null, { timeout: 10000 });
+    const mode = await p.evaluate(() => window.tandem.xr.mode);
+    assert.equal(mode, 'immersive-ar', 'Quest 3 offers passthrough');
+
+    // The viewer pose reaches the server as the head input (default calibration: the
+    // reference space's origin at the operator's start point (1.35, 0) on the floor z = −0.8,
+    // facing the robot along −x).
+    let s = await waitState(observer, (s) => s.head_source === 'xr' && s.head_status === 'tracking' && Math.abs(s.head[2] - 0.8) < 1e-3);
+    assert.ok(Math.abs(s.head[0] - 1.35) < 1e-3 && Math.abs(s.head[1]) < 1e-3, `head ${s.head}`);
+    assert.ok(s.line_of_sight[0] < -0.99, `line of sight ${s.line_of_sight}`);
+
+    // The emulated trigger on the in-world "follow" button changes the mode.
+    const button = await p.evaluate(() => window.tandem.xrMenu.buttonPosition('follow'));
+    await p.evaluate(([x, y, z]) => {
+      const c = window.__xrDevice.controllers.right;
+      c.position.set(x, y, z + 0.25);
+      c.quaternion.set(0, 0, 0, 1);
+    }, button);
+    await p.waitForTimeout(200);
+    await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('trigger', 1));
+    await p.waitForTimeout(200);
+    await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('trigger', 0));
+    await waitState(observer, (s) => s.requested_mode === 'follow' && s.mode === 'follow');
+
+    // The target follows the headset: step 0.3 m to the left and turn 20° left; the target is
+    // d in front of the head point in use (the head, or its projection on the task limit
+    // sphere: Algorithm 1) along the new line of sight (2).
+    const before = (await state(observer)).target;
+    await p.evaluate(() => {
+      const h = (20 * Math.PI) / 180 / 2;
+      window.__xrDevice.position.set(-0.3, 1.6, 0);
+      window.__xrDevice.quaternion.set(0, Math.sin(h), 0, Math.cos(h));
+    });
+    s = await waitState(observer, (s) => s.head_status === 'tracking' && Math.abs(s.head[1] + 0.3) < 1e-3);
+    const d = 0.3; // the controller's `d` (parameters.md)
+    s = await waitState(observer, (s) => {
+      const expected = s.head_used.map((h, i) => h + d * s.line_of_sight[i]);
+      return Math.abs(s.head[1] + 0.3) < 1e-3 && Math.hypot(...s.target.map((t, i) => t - expected[i])) < 1e-3;
+    });
+    assert.ok(s.target[1] < before[1] - 0.2, `target moved left: ${before} → ${s.target}`);
+
+    // Leaving immersive mode gives the head input back to the session. (The emulator's
+    // canvas covers the page in immersive mode: the button is pressed from script.)
+    await p.evaluate(() => document.getElementById('xr').click());
+    await waitState(observer, (s) => s.head_source === 'session');
+  } finally {
+    await xr.close();
+  }
+});
