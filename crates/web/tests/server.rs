@@ -480,3 +480,20 @@ fn the_simulated_session_streams_depth_points_obstacles_and_takes_commands() {
     let rate = (t1 - t0) / w0.elapsed().as_secs_f64();
     assert!(rate > 0.5 && rate < 1.2, "simulated/wall time {rate}");
 }
+
+#[test]
+fn an_unbuilt_page_is_a_clear_error_naming_the_build_command() {
+    let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
+    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    let empty = std::env::temp_dir().join(format!("tandem-web-empty-{}", std::process::id()));
+    std::fs::create_dir_all(&empty).unwrap();
+    let config = ServerConfig {
+        bind: "127.0.0.1:0".parse().unwrap(),
+        web_root: empty,
+        limits: Limits::default(),
+    };
+    let err = Server::start(config, Box::new(session)).err().expect("refused");
+    let text = err.to_string();
+    assert!(text.contains("npm ci && npm run build"), "{text}");
+    assert!(matches!(err, tandem_web::ServeError::NotBuilt(_)));
+}
