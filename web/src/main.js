@@ -253,8 +253,8 @@ function onState(s) {
     ['time', `${fmt(s.t, 2)} s`], ['mode', s.mode === s.requested_mode ? s.mode : `${s.mode} (chosen: ${s.requested_mode})`],
     ['θd', `${s.theta_d_deg}°`], ['head', `${s.head_status} (${s.head_source})`],
     ['position error', `${fmt(s.errors.position_m)} m`], ['pointing θ', `${fmt(s.errors.theta_deg, 1)}°`],
-    ['reaction', `${fmt(s.errors.reaction_m_s)} m/s`], ['min clearance', `${fmt(s.ssm.min_clearance_m)} m`],
-    ['SSM margin', `${fmt(s.ssm.margin_m)} m`], ['deadline misses', s.deadline_misses],
+    ['reaction', `${fmt(s.errors.reaction_m_s)} m/s`], ['min clearance', s.ssm.min_clearance_m == null ? 'nothing within ρ' : `${fmt(s.ssm.min_clearance_m)} m`],
+    ['SSM margin', s.ssm.margin_m == null ? 'clear' : `${fmt(s.ssm.margin_m)} m`], ['deadline misses', s.deadline_misses],
     ['status', s.status.join(', ') || 'ok'],
   ];
   ui.status.innerHTML = rows.map(([k, v]) => `<dt>${k}</dt><dd>${v}</dd>`).join('');

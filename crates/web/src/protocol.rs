@@ -274,6 +274,18 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// Any text, and any JSON object with a known type and arbitrary fields, is parsed or
+        /// refused with a code: never a panic.
+        #[test]
+        fn parse_never_panics(text in ".{0,300}", kind in 0usize..CLIENT_TYPES.len(),
+                              field in "[a-z_]{1,12}", value in proptest::prelude::any::<f64>()) {
+            let _ = parse(&text);
+            let obj = format!(r#"{{"type":"{}","{field}":{value}}}"#, CLIENT_TYPES[kind]);
+            let _ = parse(&obj);
+        }
+    }
+
     #[test]
     fn server_messages_serialize_with_their_type() {
         let ack = ServerMessage::Ack {
