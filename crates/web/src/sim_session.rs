@@ -16,7 +16,7 @@ use crate::session::{Session, View};
 use crate::state::{WireSolid, depth_risk};
 
 /// The most depth points sent per snapshot (all cameras together).
-pub const MAX_DEPTH_POINTS: usize = 6000;
+pub const MAX_DEPTH_POINTS: usize = 4000;
 
 /// The longest lag (s) the simulation catches up on; beyond it the lag is dropped and counted
 /// as a deadline miss (the machine cannot run the scenario in real time).

@@ -259,9 +259,11 @@ impl StateBuilder {
             })
             .collect();
         let mut depth_points = Vec::with_capacity(inp.view.depth_points.len() * 4);
+        // The bulk of a snapshot: millimetres and percent of risk are enough to draw them.
+        let round = |x: f64, unit: f64| (x / unit).round() * unit;
         for (pt, risk) in &inp.view.depth_points {
-            depth_points.extend_from_slice(pt);
-            depth_points.push(*risk);
+            depth_points.extend(pt.iter().map(|x| round(*x, 1e-3)));
+            depth_points.push(round(*risk, 1e-2));
         }
         let mut warnings = Vec::new();
         if d.status.contains(tandem_control::StepStatus::HEAD_LOST)

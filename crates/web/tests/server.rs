@@ -466,6 +466,10 @@ fn the_simulated_session_streams_depth_points_obstacles_and_takes_commands() {
     assert_eq!(pts.len() % 4, 0, "x, y, z, risk per point");
     assert!(pts.len() / 4 <= tandem_web::sim_session::MAX_DEPTH_POINTS);
     assert!(pts.chunks(4).all(|p| (0.0..=1.0).contains(&p[3].as_f64().unwrap())));
+    // A snapshot stays small enough for a headset on Wi-Fi at 30 Hz.
+    let bytes = s.to_string().len();
+    assert!(bytes < 150_000, "{bytes} bytes");
+    eprintln!("state snapshot: {bytes} bytes with {} depth points", pts.len() / 4);
     assert!(!s["obstacles"].as_array().unwrap().is_empty());
     assert!(!s["control_points"][0]["r"].is_null());
     send(&mut ws, json!({"type": "command", "id": 1, "mode": "circle", "theta_d_deg": 90}));
