@@ -18,7 +18,7 @@ const ui = {
   xr: document.getElementById('xr'),
 };
 // What the tests and the console read: the server's latest messages.
-const tandem = (window.tandem = { state: null, welcome: null, acks: [], errors: [], xr: null, send });
+const tandem = (window.tandem = { state: null, welcome: null, acks: [], errors: [], xr: null, send, sceneBackground: () => scene.background });
 let ws = null;
 let nextId = 1;
 
@@ -387,13 +387,14 @@ async function offerXr() {
     if (xrSession) { await xrSession.end(); return; }
     const session = await navigator.xr.requestSession(mode, { requiredFeatures: ['local-floor'] });
     xrSession = session;
-    tandem.xr = { mode, presenting: true };
+    tandem.xr = { mode, presenting: true, blend: session.environmentBlendMode };
     renderer.xr.enabled = true;
     // `?xr_scale=0.5` renders at a fraction of the headset's resolution (slow devices).
     const scale = Number(params.get('xr_scale'));
     if (scale > 0 && scale <= 1) renderer.xr.setFramebufferScaleFactor(scale);
     renderer.xr.setReferenceSpaceType('local-floor');
     await renderer.xr.setSession(session);
+    // Passthrough: the augmented objects over the real scene (no background drawn).
     if (mode === 'immersive-ar') scene.background = null;
     if (!xrMenu) { xrMenu = new XrMenu(); setupControllers(); window.tandem.xrMenu = xrMenu; }
     xrMenu.group.visible = true;

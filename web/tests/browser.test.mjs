@@ -82,8 +82,10 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
     await p.evaluate(() => { window.__xrDevice.position.set(0, 1.6, 0); window.__xrDevice.quaternion.set(0, 0, 0, 1); });
     await p.click('#xr');
     await p.waitForFunction(() => window.tandem.xr?.presenting, null, { timeout: 10000 });
-    const mode = await p.evaluate(() => window.tandem.xr.mode);
-    assert.equal(mode, 'immersive-ar', 'Quest 3 offers passthrough');
+    const xrState = await p.evaluate(() => ({ ...window.tandem.xr, background: window.tandem.sceneBackground() }));
+    assert.equal(xrState.mode, 'immersive-ar', 'Quest 3 offers passthrough');
+    assert.notEqual(xrState.blend, 'opaque', 'the objects are blended over the real scene');
+    assert.equal(xrState.background, null, 'no background drawn over the passthrough');
 
     // The viewer pose reaches the server as the head input (default calibration: the
     // reference space's origin at the operator's start point (1.35, 0) on the floor z = −0.8,
@@ -104,6 +106,8 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
     await p.waitForTimeout(200);
     await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('trigger', 0));
     await waitState(observer, (s) => s.requested_mode === 'follow' && s.mode === 'follow');
+    // The in-world menu highlights the active choice.
+    await p.waitForFunction(() => window.tandem.xrMenu.buttons.every((b) => b.userData.active === ['follow', '90°'].includes(b.userData.label)));
 
     // The target follows the headset: step 0.3 m to the left and turn 20° left; the target is
     // d in front of the head point in use (the head, or its projection on the task limit
