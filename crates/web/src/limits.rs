@@ -19,6 +19,8 @@ pub struct Limits {
     pub max_connections: usize,
     /// State snapshots per second sent to each page.
     pub state_hz: f64,
+    /// A connection that has not said `hello` within this time (s) is closed.
+    pub hello_timeout_s: f64,
 }
 
 impl Default for Limits {
@@ -30,6 +32,7 @@ impl Default for Limits {
             max_message_bytes: crate::protocol::MAX_MESSAGE_BYTES,
             max_connections: 32,
             state_hz: 30.0,
+            hello_timeout_s: 5.0,
         }
     }
 }

@@ -417,7 +417,16 @@ impl<'a> Connection<'a> {
         let every = Duration::from_secs_f64(1.0 / self.shared.limits.state_hz);
         let mut sent_seq = 0;
         let mut last_sent: Option<Instant> = None;
+        let opened = Instant::now();
+        let hello_timeout = Duration::from_secs_f64(self.shared.limits.hello_timeout_s);
         loop {
+            if !self.greeted && opened.elapsed() > hello_timeout {
+                let r = Rejection::new(ErrorCode::HelloRequired, "no hello in time; closing");
+                self.reject(None, r);
+                let _ = self.ws.close(None);
+                let _ = self.ws.flush();
+                return;
+            }
             if self.shared.hub.stopping() {
                 let _ = self.ws.close(None);
                 let _ = self.ws.flush();

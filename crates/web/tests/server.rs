@@ -29,11 +29,11 @@ fn start(bind: &str) -> Server {
 }
 
 fn start_with(bind: &str, session: Box<dyn tandem_web::Session>) -> Server {
-    let config = ServerConfig {
-        bind: bind.parse().unwrap(),
-        web_root: web_root(),
-        limits: Limits::default(),
-    };
+    start_limited(bind, session, Limits::default())
+}
+
+fn start_limited(bind: &str, session: Box<dyn tandem_web::Session>, limits: Limits) -> Server {
+    let config = ServerConfig { bind: bind.parse().unwrap(), web_root: web_root(), limits };
     let server = Server::start(config, session).unwrap();
     let t0 = Instant::now();
     while !server.hub().ready() {
@@ -172,12 +172,8 @@ fn hello_welcome_then_versioned_state_snapshots() {
     assert!(rate > 5.0 && rate < 45.0, "{rate} Hz");
 }
 
-#[test]
-fn a_wrong_version_is_refused_and_closed() {
-    let server = start("127.0.0.1:0");
-    let mut ws = connect(server.local_addr());
-    send(&mut ws, json!({"type": "hello", "version": 99}));
-    assert_eq!(reply(&mut ws)["code"], "unsupported_version");
+/// Reads until the server closes the connection (within 5 s).
+fn closed_by_server(ws: &mut Client) {
     let t0 = Instant::now();
     loop {
         match ws.read() {
@@ -191,6 +187,26 @@ fn a_wrong_version_is_refused_and_closed() {
             _ => assert!(t0.elapsed() < Duration::from_secs(5), "not closed"),
         }
     }
+}
+
+#[test]
+fn a_wrong_version_is_refused_and_closed() {
+    let server = start("127.0.0.1:0");
+    let mut ws = connect(server.local_addr());
+    send(&mut ws, json!({"type": "hello", "version": 99}));
+    assert_eq!(reply(&mut ws)["code"], "unsupported_version");
+    closed_by_server(&mut ws);
+}
+
+#[test]
+fn a_connection_without_hello_is_closed_after_the_timeout() {
+    let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
+    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    let limits = Limits { hello_timeout_s: 0.3, ..Limits::default() };
+    let server = start_limited("127.0.0.1:0", Box::new(session), limits);
+    let mut ws = connect(server.local_addr());
+    assert_eq!(reply(&mut ws)["code"], "hello_required");
+    closed_by_server(&mut ws);
 }
 
 #[test]
