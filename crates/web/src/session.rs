@@ -155,7 +155,7 @@ impl Hub {
         })
     }
 
-    /// Applies an operator choice (from connection `conn`).
+    /// Applies an operator choice; the answer carries the state after it.
     pub fn command(
         &self,
         mode: Option<Mode>,
