@@ -41,6 +41,13 @@ test('the robot moves between two screenshots', async () => {
   assert.ok(st.changed > 0.002, `${(100 * st.changed).toFixed(2)} % of the pixels changed`);
   const dq = maxAbs(s1.q.map((q, i) => q - s0.q[i]));
   assert.ok(dq > 1e-3, `joints moved ${dq} rad between the screenshots`);
+  // The live plots draw the errors' histories.
+  for (const id of ['plot-position', 'plot-pointing', 'plot-reaction']) {
+    const plot = await pixelStats(page, await page.locator(`#${id}`).screenshot());
+    assert.ok(plot.colours > 3 && plot.std > 2, `${id}: ${JSON.stringify(plot)}`);
+  }
+  const panel = await page.locator('#status').innerText();
+  assert.match(panel, /position error\s+0\.\d{3} m/);
 });
 
 test('clicking circle puts the controller in circle mode (read back from the server)', async () => {
