@@ -154,6 +154,9 @@ fn accept_loop(listener: TcpListener, shared: Arc<Shared>) {
     }
 }
 
+/// The most bytes queued for a page that does not read (about 50 snapshots).
+const MAX_QUEUED_BYTES: usize = 4 << 20;
+
 /// The longest HTTP request head read.
 const MAX_HEAD: usize = 8192;
 
@@ -331,7 +334,9 @@ fn websocket(
     }
     let config = WebSocketConfig::default()
         .max_message_size(Some(shared.limits.max_message_bytes))
-        .max_frame_size(Some(shared.limits.max_message_bytes));
+        .max_frame_size(Some(shared.limits.max_message_bytes))
+        // A page that stops reading is dropped once a few snapshots are queued for it.
+        .max_write_buffer_size(MAX_QUEUED_BYTES);
     let poll = Duration::from_millis(10);
     if stream.set_read_timeout(Some(poll)).is_err()
         || stream.set_write_timeout(Some(Duration::from_secs(2))).is_err()

@@ -523,3 +523,19 @@ fn an_unbuilt_page_is_a_clear_error_naming_the_build_command() {
     assert!(text.contains("npm ci && npm run build"), "{text}");
     assert!(matches!(err, tandem_web::ServeError::NotBuilt(_)));
 }
+
+#[test]
+fn a_page_that_stops_reading_does_not_hold_up_the_others() {
+    let server = start("127.0.0.1:0");
+    let addr = server.local_addr();
+    // Greeted, then never read again: its snapshots pile up on its own socket only.
+    let _stalled = greeted(addr);
+    let mut ws = greeted(addr);
+    let first = next(&mut ws, true)["seq"].as_u64().unwrap();
+    let t0 = Instant::now();
+    let last = state_where(&mut ws, 5.0, |s| {
+        t0.elapsed() > Duration::from_secs(3) && s["seq"].as_u64().is_some()
+    });
+    let rate = (last["seq"].as_u64().unwrap() - first) as f64 / t0.elapsed().as_secs_f64();
+    assert!(rate > 5.0, "{rate} Hz to the reading page");
+}
