@@ -133,6 +133,14 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
     });
     assert.ok(s.target[1] < before[1] - 0.2, `target moved left: ${before} → ${s.target}`);
 
+    // Calibration: squeezing the controller takes a point (its tip paired with the tool's).
+    await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('squeeze', 1));
+    await p.waitForTimeout(200);
+    await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('squeeze', 0));
+    await waitState(observer, (s) => s.calibration.points === 1);
+    await p.evaluate(() => window.tandem.send({ type: 'calibration_reset' }));
+    await waitState(observer, (s) => s.calibration.points === 0);
+
     // Leaving immersive mode gives the head input back to the session. (The emulator's
     // canvas covers the page in immersive mode: the button is pressed from script.)
     await p.evaluate(() => document.getElementById('xr').click());
