@@ -32,8 +32,6 @@ pub struct SimSession {
     owed: f64,
     misses: u64,
     head: Option<HeadSample>,
-    /// Loops of the scenario so far.
-    pub loops: u64,
     points: Vec<Vector3<f64>>,
 }
 
@@ -50,7 +48,6 @@ impl SimSession {
             owed: 0.0,
             misses: 0,
             head: None,
-            loops: 0,
             points: Vec::new(),
         })
     }
@@ -68,7 +65,6 @@ impl SimSession {
         // The old sample is stamped on the old clock: in the future now, so rejected until
         // the page's next pose.
         self.sim.set_head_override(self.head);
-        self.loops += 1;
         Ok(())
     }
 }
