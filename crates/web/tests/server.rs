@@ -539,3 +539,34 @@ fn a_page_that_stops_reading_does_not_hold_up_the_others() {
     let rate = (last["seq"].as_u64().unwrap() - first) as f64 / t0.elapsed().as_secs_f64();
     assert!(rate > 5.0, "{rate} Hz to the reading page");
 }
+
+#[test]
+fn the_simulated_session_loops_its_scenario_keeping_the_operator_choices() {
+    use tandem_web::Session;
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../web/tests/scenario.toml");
+    let mut scenario = tandem_sim::Scenario::load(&path).unwrap();
+    scenario.duration_s = 0.5;
+    let mut s = tandem_web::sim_session::SimSession::new(&scenario).unwrap();
+    let applied = s.apply(Some(tandem_control::Mode::Circle), Some(90.0)).unwrap();
+    assert_eq!((applied.mode, applied.theta_d_deg), (tandem_control::Mode::Circle, 90.0));
+    let mut latest = 0.0;
+    let mut wrapped = false;
+    for _ in 0..150 {
+        s.advance(0.005).unwrap();
+        wrapped |= s.now() < latest;
+        latest = s.now();
+    }
+    assert!(wrapped, "0.75 s of a 0.5 s scenario: it started again");
+    assert!(latest > 0.0 && latest < 0.5);
+    let d = s.diagnostics();
+    assert_eq!(d.requested_mode, tandem_control::Mode::Circle);
+    assert_eq!(s.params().theta_d_deg, 90.0);
+    // A lag longer than the bound is dropped and counted, not caught up.
+    let before = s.now();
+    s.advance(5.0).unwrap();
+    assert!(s.now() - before < 0.05 || s.now() < before);
+    let mut view = tandem_web::View::default();
+    s.view(&mut view);
+    assert_eq!(view.deadline_misses, 1);
+}
