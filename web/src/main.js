@@ -315,8 +315,29 @@ class XrMenu {
       this.buttons.push(m);
       this.paint(m, false);
     });
+    // A status line above the buttons: mode, head input, warnings.
+    const canvas = document.createElement('canvas');
+    canvas.width = 512; canvas.height = 64;
+    this.status = new THREE.Mesh(new THREE.PlaneGeometry(0.45, 0.056), new THREE.MeshBasicMaterial({ map: new THREE.CanvasTexture(canvas), transparent: true }));
+    this.status.position.set(0.155, 0.07, 0);
+    this.status.userData = { canvas, text: null };
+    this.group.add(this.status);
     scene.add(this.group);
     this.group.visible = false;
+  }
+  showStatus(s) {
+    const warn = s.warnings.filter((w) => w !== 'deadline_misses');
+    const text = `${s.mode}${s.mode !== s.requested_mode ? ` (chosen ${s.requested_mode})` : ''} · head ${s.head_status}${warn.length ? ` · ${warn.join(', ')}` : ''}`;
+    const u = this.status.userData;
+    if (u.text === text) return;
+    u.text = text;
+    const g = u.canvas.getContext('2d');
+    g.clearRect(0, 0, 512, 64);
+    g.fillStyle = warn.length ? 'rgba(120, 60, 0, 0.85)' : 'rgba(20, 24, 30, 0.8)';
+    g.fillRect(0, 0, 512, 64);
+    g.fillStyle = '#ffffff'; g.font = '28px sans-serif'; g.textBaseline = 'middle';
+    g.fillText(text, 12, 33, 488);
+    this.status.material.map.needsUpdate = true;
   }
   paint(m, active) {
     if (m.userData.active === active) return;
@@ -329,6 +350,7 @@ class XrMenu {
     m.userData.tex.needsUpdate = true;
   }
   highlight(s) {
+    this.showStatus(s);
     for (const m of this.buttons) {
       const c = m.userData.choice;
       this.paint(m, c.mode ? c.mode === s.requested_mode : c.theta_d_deg === s.theta_d_deg);

@@ -113,7 +113,8 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
     await p.waitForTimeout(200);
     await p.evaluate(() => window.__xrDevice.controllers.right.updateButtonValue('trigger', 0));
     await waitState(observer, (s) => s.requested_mode === 'follow' && s.mode === 'follow');
-    // The in-world menu highlights the active choice.
+    // The in-world menu shows the state and highlights the active choice.
+    await p.waitForFunction(() => window.tandem.xrMenu.status.userData.text.startsWith('follow'));
     await p.waitForFunction(() => window.tandem.xrMenu.buttons.every((b) => b.userData.active === ['follow', '90°'].includes(b.userData.label)));
 
     // The target follows the headset: step 0.3 m to the left and turn 20° left; the target is
