@@ -32,6 +32,9 @@ enum Command {
     /// Be the FRI remote side of a KUKA LWR4 (or of `tandem krc-sim`): the controller answers
     /// every measurement packet with its joint position command.
     Fri(cmd::fri::Args),
+    /// Run the controller as a ROS 2 node (DDS, loopback only unless configured): head pose,
+    /// depth images, joint states and mode in; joint commands, diagnostics and markers out.
+    Ros(cmd::ros::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -42,6 +45,7 @@ fn main() -> std::process::ExitCode {
         Command::Distances(args) => cmd::distances::run(args),
         Command::KrcSim(args) => cmd::krc_sim::run(args),
         Command::Fri(args) => cmd::fri::run(args),
+        Command::Ros(args) => cmd::ros::run(args),
         Command::Run(args) => cmd::run::run(args),
     };
     match result {

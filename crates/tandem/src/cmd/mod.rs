@@ -5,5 +5,6 @@ pub mod distances;
 pub mod fri;
 pub mod kinematics;
 pub mod krc_sim;
+pub mod ros;
 pub mod run;
 pub mod sns;
