@@ -15,9 +15,7 @@ _domains = itertools.count(11)
 
 @pytest.fixture
 def domain():
-    d = next(_domains)
-    os.environ["ROS_DOMAIN_ID"] = str(d)
-    return d
+    return next(_domains)
 
 
 @pytest.fixture
@@ -27,7 +25,7 @@ def start(tmp_path, domain):
 
     def _start(camera=False, extra="", duration=0.0, **peer_args):
         config = write_config(tmp_path, domain, camera, extra)
-        peer = Peer(**peer_args)
+        peer = Peer(domain, **peer_args)
         tandem = Tandem(config, duration)
         made.append((tandem, peer))
         return tandem, peer

@@ -153,18 +153,21 @@ def stamp(t: float) -> Time:
 class Peer:
     """The ROS 2 world around Tandem, spinning in a thread of its own."""
 
-    def __init__(self, name="peer", joint_rate=200.0, head_rate=100.0):
-        if not rclpy.ok():
-            rclpy.init()
-        self.node = rclpy.create_node(name)
+    def __init__(self, domain, name="peer", joint_rate=200.0, head_rate=100.0):
+        # A context of its own per test: its own DDS participant on the test's domain.
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node(name, context=self.context)
         n = self.node
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self.lock = threading.Lock()
         self.q = list(Q0)
         self.qd = [0.0] * 7
         self.head = None  # (position, rotation) or None: silent
-        self.head_override = None  # a message to publish instead, once
+        self.head_changes = []  # publication time of the first sample of each new head pose
+        self._head_sent = None
         self.depth_mm = None  # np.uint16 array HxW or None: no camera
+        self.joints_silent = False
         self.depth_sent = 0
         self.commands = []  # (receive time, data)
         self.trajectories = []
@@ -187,7 +190,7 @@ class Peer:
         n.create_timer(1.0 / joint_rate, self._publish_joints)
         n.create_timer(1.0 / head_rate, self._publish_head)
         n.create_timer(1.0 / 30.0, self._publish_depth)
-        self.executor = SingleThreadedExecutor()
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
@@ -217,6 +220,8 @@ class Peer:
             del self.trajectories[:-2000]
 
     def _publish_joints(self):
+        if self.joints_silent:
+            return
         m = JointState()
         m.header.stamp = stamp(self.now())
         with self.lock:
@@ -238,7 +243,12 @@ class Peer:
         with self.lock:
             head = self.head
         if head is not None:
-            self.head_pub.publish(self.head_msg(*head))
+            msg = self.head_msg(*head)
+            self.head_pub.publish(msg)
+            if head is not self._head_sent:
+                self._head_sent = head
+                with self.lock:
+                    self.head_changes.append(time.time())
 
     def set_head(self, position, look_at=LOOK_AT):
         with self.lock:
@@ -305,6 +315,7 @@ class Peer:
     def close(self):
         self.executor.shutdown()
         self.node.destroy_node()
+        self.context.try_shutdown()
 
 
 def wall_mm(distance_m=3.5):

@@ -1,0 +1,270 @@
+"""Tandem's `tandem ros` against ROS 2 Jazzy's own rclpy (Fast DDS): both directions of every
+topic, the staleness rules on silent publishers, and bad messages rejected while the node keeps
+running. docs/ros2.md describes the topics."""
+
+import math
+import time
+
+import numpy as np
+
+from peer import CAMERA_POS, CX, CY, FX, HEAD, JOINTS, LOOK_AT, camera_rotation, wall_mm
+
+CONTROLLER, INPUTS, RUNTIME = "tandem: controller", "tandem: ros inputs", "tandem: runtime"
+
+
+def values(peer, name):
+    status = peer.latest_status(name)
+    assert status is not None, f"no diagnostics status {name}"
+    return status[2]
+
+
+def vec(text):
+    return np.array([float(x) for x in text.split(",")])
+
+
+def wait_status(peer, predicate, timeout, what):
+    def check():
+        for _, arr in reversed(peer.diagnostics[-1:]):
+            s = {st.name: {kv.key: kv.value for kv in st.values} for st in arr.status}
+            return CONTROLLER in s and predicate(s[CONTROLLER])
+        return False
+
+    peer.wait_for(check, timeout, what)
+
+
+def test_commands_come_back_and_follow_the_head(start):
+    tandem, peer = start(camera=True)
+    peer.set_depth(wall_mm(3.5))
+    peer.set_head(HEAD)
+    peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
+    wait_status(peer, lambda c: c["head_status"] == "tracking", 5, "tracking")
+    start_error = float(values(peer, CONTROLLER)["position_error"])
+    # Move the head sideways: the target follows it, and the end-effector follows the target.
+    moved = (HEAD[0], HEAD[1] + 0.15, HEAD[2])
+    target_0 = vec(values(peer, CONTROLLER)["target"])
+    peer.set_head(moved, (LOOK_AT[0], LOOK_AT[1] + 0.15, LOOK_AT[2]))
+    time.sleep(0.5)
+    target_1 = vec(values(peer, CONTROLLER)["target"])
+    assert target_1[1] - target_0[1] > 0.1, (target_0, target_1)
+    ee_0 = vec(values(peer, CONTROLLER)["ee_position"])
+    time.sleep(3.0)
+    c = values(peer, CONTROLLER)
+    ee_1, target = vec(c["ee_position"]), vec(c["target"])
+    assert np.linalg.norm(target - ee_1) < np.linalg.norm(target - ee_0) - 0.03
+    assert c["mode"] == "follow" and c["status"] == "0", c
+    assert start_error > 0
+    # Both command forms carry the same joint positions, in the configured joint names.
+    with peer.lock:
+        t_cmd, data = peer.commands[-1]
+        _, traj = peer.trajectories[-1]
+    assert list(traj.joint_names) == JOINTS
+    p = traj.points[0]
+    assert len(p.positions) == len(p.velocities) == len(p.accelerations) == 7
+    assert p.time_from_start.nanosec == 5_000_000 and p.time_from_start.sec == 0
+    assert np.abs(np.array(p.positions) - np.array(data)).max() < 0.01
+    # The joint command's q is what the diagnostics report (the robot reaches each command).
+    assert np.abs(vec(c["q"]) - np.array(data)).max() < 0.05
+    assert tandem.alive()
+
+
+def test_every_published_topic(start):
+    tandem, peer = start(camera=True)
+    peer.set_head(HEAD)
+    peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
+    # Without depth: monitored stop, clearances unknown (NaN).
+    wait_status(peer, lambda c: int(c["status"]) & 4, 5, "depth_stale")
+    with peer.lock:
+        _, clear = peer.clearances[-1]
+    assert len(clear.data) == 9 and all(math.isnan(x) for x in clear.data)
+    assert clear.layout.dim[0].label == "control_points" and clear.layout.dim[0].size == 9
+    # A wall far behind: fresh depth, nothing within rho (inf clearances).
+    peer.set_depth(wall_mm(3.8))
+    wait_status(peer, lambda c: c["status"] == "0", 5, "fresh depth")
+    time.sleep(0.2)
+    with peer.lock:
+        _, clear = peer.clearances[-1]
+    assert all(math.isinf(x) for x in clear.data), list(clear.data)
+    # An obstacle patch 12 cm in front of the end-effector, seen by the camera: the tool tip's
+    # clearance drops below rho, to what the patch's own geometry gives (minus the point's
+    # radius), and its risk rises.
+    c = values(peer, CONTROLLER)
+    ee = vec(c["ee_position"])
+    r = camera_rotation()
+    p_cam = r.T @ (ee - np.array(CAMERA_POS))
+    u, v = FX * p_cam[0] / p_cam[2] + CX, FX * p_cam[1] / p_cam[2] + CY
+    depth = wall_mm(3.8)
+    z = p_cam[2] - 0.12
+    half = 12
+    depth[int(v) - half : int(v) + half, int(u) - half : int(u) + half] = int(z * 1000)
+    peer.set_depth(depth)
+    time.sleep(0.5)
+    c = values(peer, CONTROLLER)
+    ee = vec(c["ee_position"])
+    vs, us = np.mgrid[int(v) - half : int(v) + half, int(u) - half : int(u) + half]
+    zs = np.full(us.shape, int(z * 1000) / 1000.0)
+    pts = np.stack([(us - CX) * zs / FX, (vs - CY) * zs / FX, zs], axis=-1).reshape(-1, 3)
+    world = pts @ r.T + np.array(CAMERA_POS)
+    geometric = np.linalg.norm(world - ee, axis=1).min()
+    tip = float(c["d_min.tool_tip"])
+    assert tip < 0.3, c
+    assert geometric - 0.1 < tip <= geometric + 1e-3, (tip, geometric)
+    assert float(c["risk.tool_tip"]) > 0
+    with peer.lock:
+        _, clear = peer.clearances[-1]
+        _, target = peer.targets[-1]
+        _, markers = peer.markers[-1]
+        _, diag = peer.diagnostics[-1]
+    assert math.isfinite(clear.data[-1]) and clear.data[-1] < 0.3
+    # Target: in the world frame, stamped with ROS time, the controller's target.
+    assert target.header.frame_id == "world"
+    assert abs(target.header.stamp.sec - time.time()) < 5
+    t = vec(values(peer, CONTROLLER)["target"])
+    assert np.linalg.norm(np.array([target.point.x, target.point.y, target.point.z]) - t) < 0.05
+    # Markers: cleared, robot capsules, control points coloured by risk, nearest segments,
+    # target.
+    ns = {}
+    for m in markers.markers:
+        ns.setdefault(m.ns, []).append(m)
+    assert markers.markers[0].action == 3
+    assert {"robot", "control_points", "nearest", "target"} <= set(ns), set(ns)
+    cps = ns["control_points"][0]
+    assert len(cps.points) == 9 and len(cps.colors) == 9
+    assert cps.colors[-1].r > 0 and cps.colors[-1].g < 1
+    assert len(ns["nearest"][0].points) >= 2
+    assert all(m.header.frame_id == "world" for m in markers.markers)
+    # Diagnostics: the three statuses, a level, the runtime's figures.
+    names = [s.name for s in diag.status]
+    assert names[:3] == [CONTROLLER, INPUTS, RUNTIME]
+    rt = values(peer, RUNTIME)
+    assert int(rt["cycles"]) > 100 and "deadline_misses" in rt
+    assert tandem.alive()
+
+
+def test_silent_publishers_hold_then_stop(start):
+    tandem, peer = start(camera=True)
+    peer.set_depth(wall_mm(3.5))
+    peer.set_head(HEAD)
+    peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
+    wait_status(peer, lambda c: c["head_status"] == "tracking" and c["status"] == "0", 5, "tracking")
+    time.sleep(0.5)
+    # The head tracker falls silent: hold (last target kept), then stop after the grace period.
+    t_silent = time.time()
+    peer.set_head(None)
+    wait_status(peer, lambda c: c["head_status"] == "holding", 1.0, "head holding")
+    t_hold = time.time()
+    c = values(peer, CONTROLLER)
+    assert c["mode"] == "follow" and c["requested_mode"] == "follow"
+    wait_status(peer, lambda c: c["head_status"] == "lost" and c["mode"] == "stop", 3.0, "head lost")
+    t_lost = time.time()
+    assert 0.05 < t_hold - t_silent < 0.5
+    assert 0.9 < t_lost - t_silent < 1.8, t_lost - t_silent
+    c = values(peer, CONTROLLER)
+    assert c["requested_mode"] == "follow" and "head_lost" in peer.latest_status(CONTROLLER)[1]
+    # The head comes back: tracking and follow resume.
+    peer.set_head(HEAD)
+    wait_status(peer, lambda c: c["head_status"] == "tracking" and c["mode"] == "follow", 2, "re-acquired")
+    # The camera falls silent: monitored stop, the joints come to rest.
+    peer.set_depth(None)
+    wait_status(peer, lambda c: int(c["status"]) & 4, 1.0, "depth_stale")
+    time.sleep(2.0)
+    with peer.lock:
+        _, traj = peer.trajectories[-1]
+    assert np.abs(np.array(traj.points[0].velocities)).max() < 1e-3, list(traj.points[0].velocities)
+    # The robot falls silent: no fresh joint state, no command.
+    peer.set_depth(wall_mm(3.5))
+    with peer.lock:
+        peer.joints_silent = True
+    time.sleep(0.3)
+    n = len(peer.commands)
+    time.sleep(0.5)
+    assert len(peer.commands) == n
+    with peer.lock:
+        peer.joints_silent = False
+    peer.wait_for(lambda: len(peer.commands) > n + 20, 3, "commands to resume")
+    assert tandem.alive()
+
+
+def rejected(peer, key):
+    return int(values(peer, INPUTS)[f"{key}.rejected"])
+
+
+def test_bad_messages_are_rejected_and_the_node_survives(start):
+    tandem, peer = start(camera=True)
+    peer.set_depth(wall_mm(3.5))
+    peer.set_head(HEAD)
+    peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
+    wait_status(peer, lambda c: c["head_status"] == "tracking" and c["status"] == "0", 5, "tracking")
+    assert all(rejected(peer, k) == 0 for k in ("head", "joint_states", "depth", "camera_info", "mode", "theta_d"))
+    rot = np.eye(3)
+    bad_heads = []
+    m = peer.head_msg(HEAD, rot)
+    m.pose.position.x = float("nan")
+    bad_heads.append(m)
+    m = peer.head_msg(HEAD, rot)
+    m.pose.orientation.w = 3.0
+    bad_heads.append(m)
+    m = peer.head_msg(HEAD, rot)
+    m.header.frame_id = "map"
+    bad_heads.append(m)
+    for m in bad_heads:
+        peer.head_pub.publish(m)
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64, String
+
+    js = JointState()
+    js.header.stamp = peer.head_msg(HEAD, rot).header.stamp
+    js.name = JOINTS[:6] + ["elbow_of_someone_else"]
+    js.position = [0.0] * 7
+    peer.joint_pub.publish(js)
+    js2 = JointState()
+    js2.header.stamp = js.header.stamp
+    js2.name = list(JOINTS)
+    js2.position = [0.0] * 6
+    peer.joint_pub.publish(js2)
+    rgb = peer.image_msg(wall_mm(3.5))
+    rgb.encoding = "rgb8"
+    peer.image_pub.publish(rgb)
+    short = peer.image_msg(wall_mm(3.5))
+    short.data = short.data[:-2]
+    peer.image_pub.publish(short)
+    small = peer.image_msg(wall_mm(3.5)[:240, :320])
+    peer.image_pub.publish(small)
+    peer.info_pub.publish(peer.camera_info(fx=600.0))
+    peer.mode_pub.publish(String(data="dance"))
+    peer.theta_pub.publish(Float64(data=float("nan")))
+    peer.theta_pub.publish(Float64(data=400.0))
+
+    def all_counted():
+        return (
+            rejected(peer, "head") >= 3
+            and rejected(peer, "joint_states") >= 2
+            and rejected(peer, "depth") >= 3
+            and rejected(peer, "camera_info") >= 1
+            and rejected(peer, "mode") >= 1
+            and rejected(peer, "theta_d") >= 2
+        )
+
+    end = time.time() + 5
+    while time.time() < end and not all_counted():
+        time.sleep(0.05)
+    v = values(peer, INPUTS)
+    assert all_counted(), v
+    assert peer.latest_status(INPUTS)[0] == b"\x01"
+    assert v["last_rejection"]
+    # Still running, tracking, and valid commands: a good mode and theta_d are applied.
+    assert tandem.alive()
+    peer.theta_pub.publish(Float64(data=30.0))
+    peer.mode_pub.publish(String(data="circle"))
+    wait_status(
+        peer,
+        lambda c: c["requested_mode"] == "circle" and abs(float(c["theta_d_deg"]) - 30.0) < 1e-6,
+        3,
+        "circle mode with theta_d 30",
+    )
+    n = len(peer.commands)
+    time.sleep(0.3)
+    assert len(peer.commands) > n + 30
+    with peer.lock:
+        assert all(math.isfinite(x) for x in peer.commands[-1][1])
+    wait_status(peer, lambda c: c["head_status"] == "tracking", 2, "still tracking")
+    assert tandem.alive()
