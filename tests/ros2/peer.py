@@ -314,6 +314,7 @@ class Peer:
 
     def close(self):
         self.executor.shutdown()
+        self.thread.join(timeout=5)
         self.node.destroy_node()
         self.context.try_shutdown()
 

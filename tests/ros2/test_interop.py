@@ -194,7 +194,10 @@ def test_bad_messages_are_rejected_and_the_node_survives(start):
     peer.set_head(HEAD)
     peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
     wait_status(peer, lambda c: c["head_status"] == "tracking" and c["status"] == "0", 5, "tracking")
-    assert all(rejected(peer, k) == 0 for k in ("head", "joint_states", "depth", "camera_info", "mode", "theta_d"))
+    # (A frame that arrives before the first joint state cannot be cleaned of the robot and is
+    # rejected: count from here.)
+    keys = ("head", "joint_states", "depth", "camera_info", "mode", "theta_d")
+    base = {k: rejected(peer, k) for k in keys}
     rot = np.eye(3)
     bad_heads = []
     m = peer.head_msg(HEAD, rot)
@@ -235,14 +238,8 @@ def test_bad_messages_are_rejected_and_the_node_survives(start):
     peer.theta_pub.publish(Float64(data=400.0))
 
     def all_counted():
-        return (
-            rejected(peer, "head") >= 3
-            and rejected(peer, "joint_states") >= 2
-            and rejected(peer, "depth") >= 3
-            and rejected(peer, "camera_info") >= 1
-            and rejected(peer, "mode") >= 1
-            and rejected(peer, "theta_d") >= 2
-        )
+        expected = {"head": 3, "joint_states": 2, "depth": 3, "camera_info": 1, "mode": 1, "theta_d": 2}
+        return all(rejected(peer, k) - base[k] >= n for k, n in expected.items())
 
     end = time.time() + 5
     while time.time() < end and not all_counted():
