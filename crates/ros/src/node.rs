@@ -302,6 +302,7 @@ impl RosNode {
             )
         };
         let period = params.period;
+        // Room for joint states at up to 1 kHz over `depth.history`.
         let history_len = (config.depth.history / 0.001).ceil() as usize;
         let controller =
             Controller::new(model.clone(), params, perception).map_err(|e| setup(e.to_string()))?;
@@ -756,8 +757,10 @@ impl OutputThread {
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
             }
-            if Instant::now() >= next_status {
-                next_status += self.status_period;
+            let now = Instant::now();
+            if now >= next_status {
+                // Re-phase after a slow publication rather than publishing back to back.
+                next_status = (next_status + self.status_period).max(now);
                 self.publish_status();
             }
         }
