@@ -17,5 +17,5 @@ pub mod node;
 pub mod publish;
 
 pub use config::{Network, RosConfig};
-pub use node::{NodeError, RosNode, Summary};
+pub use node::{NodeError, RosNode, RosRobot, Summary};
 pub use publish::{ExtraStatus, Level, StatusSource};

@@ -139,12 +139,24 @@ impl InputStats {
     }
 }
 
-/// The robot as ROS shows it: the latest joint state (stale after `max_age` → no step, no
-/// command), commands handed to the output thread.
-struct RosRobot {
+/// The robot as ROS shows it, the [`RobotPort`] of the node's runtime: the latest joint state
+/// (from the input thread; stale after `max_age`, both ways → no step, no command), and the
+/// commands handed to the output thread (a bounded channel: a full one drops the cycle's
+/// command, the next supersedes it). Neither side allocates or blocks.
+pub struct RosRobot {
     state: Reader<JointSample>,
     max_age: f64,
     commands: SyncSender<StepOutput>,
+}
+
+impl RosRobot {
+    /// A port whose joint states come through the returned writer and whose commands leave
+    /// through the returned receiver.
+    pub fn new(max_age: f64) -> (RosRobot, Writer<JointSample>, Receiver<StepOutput>) {
+        let (state_w, state) = handover(JointSample::NONE);
+        let (commands, rx) = sync_channel(4);
+        (RosRobot { state, max_age, commands }, state_w, rx)
+    }
 }
 
 impl RobotPort for RosRobot {
