@@ -84,7 +84,8 @@ def test_every_published_topic(start):
     with peer.lock:
         _, clear = peer.clearances[-1]
     assert all(math.isinf(x) for x in clear.data), list(clear.data)
-    # An obstacle patch 12 cm in front of the end-effector, seen by the camera: the tool tip's
+    # An obstacle patch 12 cm behind the end-effector as the camera sees it (behind, so that the
+    # tool is not in the patch's shadow, which depth space counts as occupied): the tool tip's
     # clearance drops below rho, to what the patch's own geometry gives (minus the point's
     # radius), and its risk rises.
     c = values(peer, CONTROLLER)
@@ -93,27 +94,42 @@ def test_every_published_topic(start):
     p_cam = r.T @ (ee - np.array(CAMERA_POS))
     u, v = FX * p_cam[0] / p_cam[2] + CX, FX * p_cam[1] / p_cam[2] + CY
     depth = wall_mm(3.8)
-    z = p_cam[2] - 0.12
+    z = p_cam[2] + 0.12
     half = 12
     depth[int(v) - half : int(v) + half, int(u) - half : int(u) + half] = int(z * 1000)
     peer.set_depth(depth)
     time.sleep(0.5)
-    c = values(peer, CONTROLLER)
-    ee = vec(c["ee_position"])
-    vs, us = np.mgrid[int(v) - half : int(v) + half, int(u) - half : int(u) + half]
-    zs = np.full(us.shape, int(z * 1000) / 1000.0)
-    pts = np.stack([(us - CX) * zs / FX, (vs - CY) * zs / FX, zs], axis=-1).reshape(-1, 3)
-    world = pts @ r.T + np.array(CAMERA_POS)
-    geometric = np.linalg.norm(world - ee, axis=1).min()
-    tip = float(c["d_min.tool_tip"])
-    assert tip < 0.3, c
-    assert geometric - 0.1 < tip <= geometric + 1e-3, (tip, geometric)
-    assert float(c["risk.tool_tip"]) > 0
     with peer.lock:
         _, clear = peer.clearances[-1]
         _, target = peer.targets[-1]
         _, markers = peer.markers[-1]
         _, diag = peer.diagnostics[-1]
+    c = {kv.key: kv.value for kv in diag.status[0].values}
+    ns = {}
+    for m in markers.markers:
+        ns.setdefault(m.ns, []).append(m)
+    # The patch's points in W, as the engine sees them (pixel grid, millimetres).
+    vs, us = np.mgrid[int(v) - half : int(v) + half, int(u) - half : int(u) + half]
+    zs = np.full(us.shape, int(z * 1000) / 1000.0)
+    pts = np.stack([(us - CX) * zs / FX, (vs - CY) * zs / FX, zs], axis=-1).reshape(-1, 3)
+    world = pts @ r.T + np.array(CAMERA_POS)
+    # The tool tip (last control point, from the markers of the same cycle) and its nearest
+    # obstacle point (its segment in `nearest`): the nearest point is a point of the patch, the
+    # closest one, and clearance = distance − the point's radius (a link radius, ≤ 10 cm).
+    tip_p = ns["control_points"][0].points[-1]
+    tip_p = np.array([tip_p.x, tip_p.y, tip_p.z])
+    segs = ns["nearest"][0].points
+    pairs = [(np.array([a.x, a.y, a.z]), np.array([b.x, b.y, b.z])) for a, b in zip(segs[::2], segs[1::2])]
+    nearest = [b for a, b in pairs if np.linalg.norm(a - tip_p) < 1e-9]
+    assert nearest, "no nearest point for the tool tip"
+    nearest = nearest[0]
+    assert np.linalg.norm(world - nearest, axis=1).min() < 0.01
+    geometric = np.linalg.norm(world - tip_p, axis=1).min()
+    assert abs(np.linalg.norm(nearest - tip_p) - geometric) < 0.005
+    tip = float(c["d_min.tool_tip"])
+    assert tip < 0.3, c
+    assert geometric - 0.1 <= tip <= geometric + 1e-6, (tip, geometric)
+    assert float(c["risk.tool_tip"]) > 0
     assert math.isfinite(clear.data[-1]) and clear.data[-1] < 0.3
     # Target: in the world frame, stamped with ROS time, the controller's target.
     assert target.header.frame_id == "world"
@@ -122,9 +138,6 @@ def test_every_published_topic(start):
     assert np.linalg.norm(np.array([target.point.x, target.point.y, target.point.z]) - t) < 0.05
     # Markers: cleared, robot capsules, control points coloured by risk, nearest segments,
     # target.
-    ns = {}
-    for m in markers.markers:
-        ns.setdefault(m.ns, []).append(m)
     assert markers.markers[0].action == 3
     assert {"robot", "control_points", "nearest", "target"} <= set(ns), set(ns)
     cps = ns["control_points"][0]
