@@ -3,11 +3,13 @@ topic, the staleness rules on silent publishers, and bad messages rejected while
 running. docs/ros2.md describes the topics."""
 
 import math
+import os
+import subprocess
 import time
 
 import numpy as np
 
-from peer import CAMERA_POS, CX, CY, FX, HEAD, JOINTS, LOOK_AT, camera_rotation, wall_mm
+from peer import CAMERA_POS, CX, CY, FX, HEAD, JOINTS, LOOK_AT, REPO, camera_rotation, wall_mm
 
 CONTROLLER, INPUTS, RUNTIME = "tandem: controller", "tandem: ros inputs", "tandem: runtime"
 
@@ -278,3 +280,16 @@ def test_bad_messages_are_rejected_and_the_node_survives(start):
         assert all(math.isfinite(x) for x in peer.commands[-1][1])
     wait_status(peer, lambda c: c["head_status"] == "tracking", 2, "still tracking")
     assert tandem.alive()
+
+
+def test_a_bad_configuration_is_a_clear_error(tmp_path):
+    binary = os.environ.get("TANDEM_BIN", str(REPO / "target" / "debug" / "tandem"))
+    for text, needle in [
+        ("[robot]\nmodle = 'lwr4'\n", "modle"),
+        ("[node]\ndomain_id = 999\n", "domain_id"),
+        ("[[camera]]\nfile = 'nope.toml'\nimage_topic = '/d'\n", "nope.toml"),
+    ]:
+        path = tmp_path / "bad.toml"
+        path.write_text(text)
+        r = subprocess.run([binary, "ros", "--config", str(path)], capture_output=True, text=True, timeout=20)
+        assert r.returncode == 1 and needle in r.stderr, (text, r.returncode, r.stderr)
