@@ -106,6 +106,14 @@ class Float64MultiArray(IdlStruct, typename="std_msgs::msg::dds_::Float64MultiAr
     data: sequence[float64] = field(default_factory=list)
 
 
+@final
+@dataclass
+class TruncatedPose(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
+    """A PoseStamped that lacks its pose: bytes no ROS node can decode as one."""
+
+    header: Header
+
+
 def stamp():
     t = time.time()
     return Time(sec=int(t), nanosec=int((t % 1) * 1e9))
@@ -138,5 +146,17 @@ def test_cyclone_dds_peer(tmp_path, domain):
         # Tracking the head moves the arm away from its start.
         assert max(abs(a - b) for a, b in zip(commands[-1], Q0)) > 1e-3
         assert tandem.alive()
+        # Undecodable samples on the head topic: rejected, and the node keeps commanding.
+        bad_w = DataWriter(dp, Topic(dp, "rt/tandem/head_pose", TruncatedPose), qos=qos)
+        n = len(commands)
+        end = time.time() + 3
+        while time.time() < end:
+            bad_w.write(TruncatedPose(Header(stamp(), "world")))
+            head_w.write(PoseStamped(Header(stamp(), "world"), pose))
+            joint_w.write(JointState(Header(stamp(), ""), JOINTS, q, [], []))
+            commands += [list(s.data) for s in cmd_r.take(N=50)]
+            time.sleep(0.005)
+        assert len(commands) > n + 100 and tandem.alive()
     finally:
         tandem.kill()
+    assert "undecodable" in tandem.proc.stderr.read()

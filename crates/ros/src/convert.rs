@@ -97,6 +97,9 @@ pub enum Rejection {
     /// `θ_d` not a number in [0, 180] degrees.
     #[error("theta_d {0} deg outside [0, 180]")]
     ThetaD(f64),
+    /// The sample's bytes are not a valid message of the topic's type.
+    #[error("undecodable sample: {0}")]
+    Undecodable(String),
     /// The depth engine or self-removal refused the frame.
     #[error("depth frame: {0}")]
     Depth(String),

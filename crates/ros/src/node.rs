@@ -511,14 +511,23 @@ impl RosNode {
 const POLL_TIMEOUT: Duration = Duration::from_millis(50);
 
 /// Takes every queued message of `sub`, handing each to `f`.
-fn drain<M: RosType>(sub: &Subscription<M>, mut f: impl FnMut(M)) {
+/// A sample that does not deserialize is rejected (counted under `input` when given); the
+/// rest of the queue is taken at the next wake-up.
+fn drain<M: RosType>(
+    sub: &Subscription<M>,
+    stats: &InputStats,
+    input: Option<Input>,
+    mut f: impl FnMut(M),
+) {
     loop {
         match sub.take() {
             Ok(Some((m, _))) => f(m),
             Ok(None) => break,
-            // A sample that does not deserialize: skipped by the reader; keep draining.
             Err(e) => {
-                eprintln!("tandem ros: undecodable sample: {e:?}");
+                if let Some(i) = input {
+                    stats.received(i);
+                    stats.rejected(i, &Rejection::Undecodable(format!("{e:?}")));
+                }
                 break;
             }
         }
@@ -572,14 +581,14 @@ impl InputThread {
             if poll.poll(&mut events, Some(POLL_TIMEOUT)).is_err() {
                 continue;
             }
-            drain(&head_sub, |m| {
+            drain(&head_sub, &s.inputs, Some(Input::Head), |m| {
                 s.inputs.received(Input::Head);
                 match convert::head_sample(&m, &s.world, &s.clock) {
                     Ok(h) => head.publish(Some(h)),
                     Err(e) => s.inputs.rejected(Input::Head, &e),
                 }
             });
-            drain(&joint_sub, |m| {
+            drain(&joint_sub, &s.inputs, Some(Input::JointStates), |m| {
                 s.inputs.received(Input::JointStates);
                 match map.convert(&m, &s.clock, &previous) {
                     Ok(j) => {
@@ -590,7 +599,7 @@ impl InputThread {
                 }
             });
             if let Some(sub) = &mode_sub {
-                drain(sub, |m| {
+                drain(sub, &s.inputs, Some(Input::Mode), |m| {
                     s.inputs.received(Input::Mode);
                     match convert::mode(&m.data) {
                         Ok(mode) => {
@@ -603,7 +612,7 @@ impl InputThread {
                 });
             }
             if let Some(sub) = &theta_sub {
-                drain(sub, |m| {
+                drain(sub, &s.inputs, Some(Input::ThetaD), |m| {
                     s.inputs.received(Input::ThetaD);
                     match convert::theta_d(m.data) {
                         Ok(deg) => {
@@ -664,7 +673,7 @@ impl DepthThread {
             if poll.poll(&mut events, Some(POLL_TIMEOUT)).is_err() {
                 continue;
             }
-            drain(&joint_sub, |m| {
+            drain(&joint_sub, &s.inputs, None, |m| {
                 // Counted (and rejections reported) by the input thread, which sees the same.
                 if let Ok(j) = map.convert(&m, &s.clock, &previous) {
                     previous = j;
@@ -674,7 +683,7 @@ impl DepthThread {
             let mut fresh = false;
             for (i, (img, info, frame_id)) in cameras.iter().enumerate() {
                 if let Some(info) = info {
-                    drain(info, |m| {
+                    drain(info, &s.inputs, Some(Input::CameraInfo), |m| {
                         s.inputs.received(Input::CameraInfo);
                         consistent[i] = match convert::check_camera_info(&m, &cams[i], frame_id) {
                             Ok(()) => true,
@@ -685,7 +694,7 @@ impl DepthThread {
                         };
                     });
                 }
-                drain(img, |m| {
+                drain(img, &s.inputs, Some(Input::Depth), |m| {
                     s.inputs.received(Input::Depth);
                     let result = if consistent[i] {
                         convert::depth_image(&m, &cams[i], frame_id, &s.clock, &mut frames[i])
