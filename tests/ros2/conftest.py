@@ -23,8 +23,8 @@ def start(tmp_path, domain):
     """start(camera=False, extra="", duration=0) -> (tandem, peer)."""
     made = []
 
-    def _start(camera=False, extra="", duration=0.0, **peer_args):
-        config = write_config(tmp_path, domain, camera, extra)
+    def _start(camera=False, extra="", duration=0.0, cameras=1, **peer_args):
+        config = write_config(tmp_path, domain, camera, extra, cameras)
         peer = Peer(domain, **peer_args)
         tandem = Tandem(config, duration)
         made.append((tandem, peer))

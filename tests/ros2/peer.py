@@ -68,7 +68,7 @@ def quaternion_xyzw(r):
     return tuple(q)
 
 
-def write_config(directory: Path, domain: int, camera: bool, extra: str = "") -> Path:
+def write_config(directory: Path, domain: int, camera: bool, extra: str = "", cameras: int = 1) -> Path:
     """A node configuration for the tests (loopback DDS, the test's domain)."""
     cams = ""
     if camera:
@@ -95,6 +95,13 @@ file = "camera.toml"
 image_topic = "/camera/depth/image_raw"
 info_topic = "/camera/depth/camera_info"
 frame_id = "camera_depth_optical_frame"
+"""
+        # Further cameras: the same description, images only (no camera info).
+        for k in range(2, cameras + 1):
+            cams += f"""
+[[camera]]
+file = "camera.toml"
+image_topic = "/camera{k}/depth/image_raw"
 """
     path = directory / "tandem-ros.toml"
     path.write_text(
@@ -167,6 +174,7 @@ class Peer:
         self.head_changes = []  # publication time of the first sample of each new head pose
         self._head_sent = None
         self.depth_mm = None  # np.uint16 array HxW or None: no camera
+        self.depth2_mm = None  # the second camera's frames (or None)
         self.joints_silent = False
         self.depth_sent = 0
         self.commands = []  # (receive time, data)
@@ -178,6 +186,7 @@ class Peer:
         self.head_pub = n.create_publisher(PoseStamped, "/tandem/head_pose", qos_profile_sensor_data)
         self.joint_pub = n.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
         self.image_pub = n.create_publisher(Image, "/camera/depth/image_raw", qos_profile_sensor_data)
+        self.image2_pub = n.create_publisher(Image, "/camera2/depth/image_raw", qos_profile_sensor_data)
         self.info_pub = n.create_publisher(CameraInfo, "/camera/depth/camera_info", qos_profile_sensor_data)
         self.mode_pub = n.create_publisher(String, "/tandem/mode", reliable)
         self.theta_pub = n.create_publisher(Float64, "/tandem/theta_d", reliable)
@@ -284,11 +293,13 @@ class Peer:
 
     def _publish_depth(self):
         with self.lock:
-            depth = self.depth_mm
+            depth, depth2 = self.depth_mm, self.depth2_mm
         if depth is not None:
             self.info_pub.publish(self.camera_info())
             self.image_pub.publish(self.image_msg(depth))
             self.depth_sent += 1
+        if depth2 is not None:
+            self.image2_pub.publish(self.image_msg(depth2, "32FC1"))
 
     def set_depth(self, depth_mm):
         with self.lock:

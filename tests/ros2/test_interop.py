@@ -199,6 +199,26 @@ def test_silent_publishers_hold_then_stop(start):
     assert tandem.alive()
 
 
+def test_two_cameras_are_fresh_only_together(start):
+    tandem, peer = start(camera=True, cameras=2)
+    peer.set_head(HEAD)
+    peer.set_depth(wall_mm(3.5))
+    peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
+    # One camera of two: the set is incomplete, depth stays stale (monitored stop).
+    time.sleep(0.5)
+    assert int(values(peer, CONTROLLER)["status"]) & 4
+    # Both (the second in 32FC1): fresh.
+    with peer.lock:
+        peer.depth2_mm = wall_mm(3.6)
+    wait_status(peer, lambda c: c["status"] == "0", 3, "fresh depth from both cameras")
+    # The second falls silent: the set's stamp is its oldest frame's, so depth goes stale.
+    with peer.lock:
+        peer.depth2_mm = None
+    wait_status(peer, lambda c: int(c["status"]) & 4, 1.0, "depth_stale")
+    assert int(values(peer, INPUTS)["depth.rejected"]) <= 2  # (frames before the first joint state)
+    assert tandem.alive()
+
+
 def rejected(peer, key):
     return int(values(peer, INPUTS)[f"{key}.rejected"])
 

@@ -716,9 +716,7 @@ impl DepthThread {
                     }
                 });
             }
-            // The set's stamp is its oldest frame's: staleness is judged by the oldest view.
-            let stamp = stamps.iter().copied().fold(f64::INFINITY, f64::min);
-            if fresh && stamp.is_finite() {
+            if fresh && let Some(stamp) = set_stamp(&stamps) {
                 writer.publish_with(|d| {
                     for (dst, src) in d.frames.iter_mut().zip(&frames) {
                         dst.clone_from(src);
@@ -728,6 +726,16 @@ impl DepthThread {
             }
         }
     }
+}
+
+/// The stamp of a set of frames: its oldest frame's, so staleness is judged by the oldest
+/// view; none until every camera has delivered a frame (a camera that never did must not
+/// count as seeing nothing).
+fn set_stamp(stamps: &[f64]) -> Option<f64> {
+    if stamps.iter().any(|s| !s.is_finite()) {
+        return None;
+    }
+    Some(stamps.iter().copied().fold(f64::INFINITY, f64::min))
 }
 
 struct Outputs {
@@ -807,5 +815,17 @@ impl OutputThread {
         send(&self.outputs.target, || publish::target(&d, header.clone()));
         send(&self.outputs.clearances, || publish::clearances(&d));
         send(&self.outputs.markers, || publish::markers(&header, &d, &self.model, &mut self.kin));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_set_is_as_old_as_its_oldest_frame_and_incomplete_without_every_camera() {
+        assert_eq!(set_stamp(&[2.0, 1.5, 3.0]), Some(1.5));
+        assert_eq!(set_stamp(&[2.0, f64::NAN]), None);
+        assert_eq!(set_stamp(&[f64::NAN, 2.0]), None);
     }
 }
