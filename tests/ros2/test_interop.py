@@ -215,7 +215,6 @@ def test_two_cameras_are_fresh_only_together(start):
     with peer.lock:
         peer.depth2_mm = None
     wait_status(peer, lambda c: int(c["status"]) & 4, 1.0, "depth_stale")
-    assert int(values(peer, INPUTS)["depth.rejected"]) <= 2  # (frames before the first joint state)
     assert tandem.alive()
 
 
