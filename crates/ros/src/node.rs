@@ -173,8 +173,8 @@ impl RobotPort for RosRobot {
     }
 
     fn send_command(&mut self, _t: f64, command: &StepOutput) {
-        // A full channel means the publisher is behind: this cycle's command is dropped (the
-        // next one supersedes it).
+        // A full channel means the publisher is behind: this cycle's command is dropped, and
+        // the publisher sends only the newest it holds when it catches up.
         let _ = self.commands.try_send(*command);
     }
 }
@@ -777,7 +777,11 @@ impl OutputThread {
         while !s.stop.load(Ordering::Relaxed) {
             let wait = next_status.saturating_duration_since(Instant::now()).min(POLL_TIMEOUT);
             match self.commands.recv_timeout(wait) {
-                Ok(out) => {
+                Ok(mut out) => {
+                    // Behind (a slow reliable subscriber): only the newest command goes out.
+                    while let Ok(newer) = self.commands.try_recv() {
+                        out = newer;
+                    }
                     send(&self.outputs.position, || publish::position_command(&out));
                     send(&self.outputs.trajectory, || {
                         publish::trajectory_command(&out, &self.joint_names, self.time_from_start)
