@@ -36,6 +36,9 @@ enum Command {
     /// Serve the operator interface (live 3-D view, mode menu, WebXR head input) while running
     /// a scenario's controller (docs/interface.md).
     Serve(cmd::serve::Args),
+    /// Run the controller as a ROS 2 node (DDS, loopback only unless configured): head pose,
+    /// depth images, joint states and mode in; joint commands, diagnostics and markers out.
+    Ros(cmd::ros::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -46,6 +49,7 @@ fn main() -> std::process::ExitCode {
         Command::Distances(args) => cmd::distances::run(args),
         Command::KrcSim(args) => cmd::krc_sim::run(args),
         Command::Fri(args) => cmd::fri::run(args),
+        Command::Ros(args) => cmd::ros::run(args),
         Command::Run(args) => cmd::run::run(args),
         Command::Serve(args) => cmd::serve::run(args),
     };

@@ -5,6 +5,7 @@ pub mod distances;
 pub mod fri;
 pub mod kinematics;
 pub mod krc_sim;
+pub mod ros;
 pub mod run;
 pub mod serve;
 pub mod sns;
