@@ -248,6 +248,34 @@ pub struct LinkStats {
     pub krc_stats: KrcStatistics,
 }
 
+impl LinkStats {
+    /// One line for a live display: phase, the KRC's state and quality (and its own view of
+    /// the link: answer rate, miss counter), in→out latency, arrival jitter, and what went
+    /// wrong so far.
+    pub fn status_line(&self) -> String {
+        let krc = match (self.krc_state, self.krc_quality) {
+            (Some(s), Some(q)) => format!("KRC {s:?}/{q:?}"),
+            _ => "KRC -".to_owned(),
+        };
+        format!(
+            "link {:?} | {krc} answered {:.1} % misses {} | in→out {:.0} µs (mean {:.0}, max {:.0}) | jitter {:.0} µs (max {:.0}) | lost {} late {} malformed {} held {} stale {}",
+            self.phase,
+            self.krc_stats.answer_rate * 100.0,
+            self.krc_stats.miss_counter,
+            self.latency_last_s * 1e6,
+            self.latency_mean_s * 1e6,
+            self.latency_max_s * 1e6,
+            self.jitter_s * 1e6,
+            self.jitter_max_s * 1e6,
+            self.lost,
+            self.overruns,
+            self.malformed,
+            self.source_misses + self.invalid_commands,
+            self.stale_events,
+        )
+    }
+}
+
 /// The link: owns its answer buffer and statistics; never allocates after [`Link::new`].
 #[derive(Debug, Clone)]
 pub struct Link {

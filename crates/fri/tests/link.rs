@@ -324,3 +324,18 @@ fn latency_records_count_overruns_of_the_cycle() {
     assert_eq!(r.link.latency().count(), 2);
     assert_eq!(r.link.latency().quantile(0.5), Some(Duration::from_micros(40)));
 }
+
+#[test]
+fn the_live_status_line_shows_phase_krc_state_timing_and_faults() {
+    let mut r = Rig::new();
+    assert!(r.link.stats().status_line().starts_with("link Waiting | KRC -"));
+    for seq in 1..=3 {
+        r.feed(&msr(seq, InterfaceState::Monitor, [0.0; JOINTS])).unwrap();
+    }
+    // A gap of two packets.
+    r.feed(&msr(6, InterfaceState::Monitor, [0.0; JOINTS])).unwrap();
+    let line = r.link.stats().status_line();
+    assert!(line.starts_with("link Monitor | KRC Monitor/Perfect"), "{line}");
+    assert!(line.contains("lost 2 "), "{line}");
+    assert!(line.contains("malformed 0"), "{line}");
+}

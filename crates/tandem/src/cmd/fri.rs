@@ -26,9 +26,13 @@ pub struct Args {
     /// Measurement timeout in cycles before the robot state counts as stale.
     #[arg(long, default_value_t = 3)]
     stale_cycles: u32,
-    /// Stop after this many seconds (0: run until killed).
+    /// Stop after this many seconds (0: until SIGINT or SIGTERM); the counters are printed
+    /// at the end either way.
     #[arg(long, default_value_t = 0.0)]
     duration: f64,
+    /// No live status line (phase, KRC quality, latency, jitter, misses) on stderr.
+    #[arg(long)]
+    quiet: bool,
 }
 
 /// Runs `tandem fri`: prints the link's and the controller's counters at the end.
@@ -59,16 +63,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Runner::bind(args.listen, link).with_context(|| format!("binding {}", args.listen))?;
     eprintln!("tandem fri: listening on {}", runner.local_addr()?);
     let handle = runner.handle();
-    if args.duration > 0.0 {
-        let h = handle.clone();
-        let until = Instant::now() + Duration::from_secs_f64(args.duration);
-        std::thread::spawn(move || {
-            while Instant::now() < until {
-                std::thread::sleep(Duration::from_millis(10));
+    let (h, quiet) = (handle.clone(), args.quiet);
+    let until =
+        (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
+    let interrupted = crate::signals::stop_on_interrupt();
+    // Ends the link at the duration or on SIGINT/SIGTERM; the live status line every second.
+    std::thread::spawn(move || {
+        let mut shown = Instant::now();
+        while !h.stopping() {
+            std::thread::sleep(Duration::from_millis(10));
+            if until.is_some_and(|u| Instant::now() >= u)
+                || interrupted.load(std::sync::atomic::Ordering::Relaxed)
+            {
+                h.stop();
             }
-            h.stop();
-        });
-    }
+            if !quiet && shown.elapsed() >= Duration::from_secs(1) {
+                shown = Instant::now();
+                eprintln!("{}", h.stats().status_line());
+            }
+        }
+    });
     runner.run(&mut source)?;
     let link = handle.stats();
     let s = source.stats;

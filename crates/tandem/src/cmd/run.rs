@@ -68,7 +68,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         duration_s: args.duration,
         keep_frame_every: if args.no_mcap { 0 } else { 15 },
-        progress: (!args.quiet).then_some(progress as fn(f64)),
+        // Through FRI the link's status line is the progress display.
+        progress: (!args.quiet && args.fri_listen.is_none()).then_some(progress as fn(f64)),
         live: false,
         real_time: args.fri_listen.is_some(),
     };
@@ -79,6 +80,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 listen: addr,
                 stale_cycles: args.fri_stale_cycles,
                 timeout: Duration::from_secs_f64(args.fri_timeout.clamp(0.01, 3600.0)),
+                live_status: !args.quiet,
             };
             let (record, link, why) = run_through_fri(&scenario, &options, &fri)?;
             (record, Some(link), why)
@@ -112,6 +114,8 @@ struct FriOptions {
     listen: SocketAddr,
     stale_cycles: u32,
     timeout: Duration,
+    /// The link's status line on stderr every second.
+    live_status: bool,
 }
 
 /// The simulated world around the controller, stepped once per FRI command cycle with the
@@ -196,13 +200,18 @@ fn run_through_fri(
     let world = LinkedSimulation { sim, runner: runner.handle(), error: None };
     let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
     eprintln!("tandem run: waiting for the KRC's packets on {}", runner.local_addr()?);
-    let (handle, timeout) = (runner.handle(), fri.timeout);
+    let (handle, timeout, live) = (runner.handle(), fri.timeout, fri.live_status);
     let interrupted = crate::signals::stop_on_interrupt();
     let watchdog = std::thread::spawn(move || {
-        let (mut seen, mut since) = (0, Instant::now());
+        let (mut seen, mut since, mut shown) = (0, Instant::now(), Instant::now());
         while !handle.stopping() {
             std::thread::sleep(Duration::from_millis(20));
-            let received = handle.stats().received;
+            let stats = handle.stats();
+            if live && shown.elapsed() >= Duration::from_secs(1) {
+                shown = Instant::now();
+                eprintln!("{}", stats.status_line());
+            }
+            let received = stats.received;
             let why = if interrupted.load(std::sync::atomic::Ordering::Relaxed) {
                 Some("interrupted")
             } else if received != seen {
