@@ -257,8 +257,15 @@ function onState(s) {
     ['SSM margin', s.ssm.margin_m == null ? 'clear' : `${fmt(s.ssm.margin_m)} m`], ['deadline misses', s.deadline_misses],
     ['status', s.status.join(', ') || 'ok'],
   ];
+  if (s.robot_link) {
+    // The robot link's live figures (e.g. KUKA FRI): quality, latency, jitter, misses.
+    const v = Object.fromEntries(s.robot_link.values);
+    rows.push([`${s.robot_link.name} link`, `${v.phase ?? ''} · KRC ${v.krc_state ?? '-'}/${v.krc_quality ?? '-'}`]);
+    rows.push(['link latency', `${v.latency_mean_us ?? '-'} µs mean, ${v.latency_max_us ?? '-'} µs max, jitter ${v.jitter_us ?? '-'} µs`]);
+    rows.push(['link misses', `lost ${v.lost ?? '-'}, late ${v.late_answers ?? '-'}, held ${v.held_cycles ?? '-'}`]);
+  }
   ui.status.innerHTML = rows.map(([k, v]) => `<dt>${k}</dt><dd>${v}</dd>`).join('');
-  const names = { stale_tracker: 'stale tracker (head input)', stale_camera: 'stale camera (depth)', deadline_misses: 'control deadline misses', session_stopped: `session stopped: ${s.session_error}` };
+  const names = { stale_tracker: 'stale tracker (head input)', stale_camera: 'stale camera (depth)', deadline_misses: 'control deadline misses', session_stopped: `session stopped: ${s.session_error}`, robot_link: `robot link degraded: ${s.robot_link?.summary ?? ''}` };
   ui.warnings.innerHTML = s.warnings.map((w) => `<li>${names[w] ?? w}</li>`).join('');
   const values = [s.errors.position_m, s.errors.pointing, s.errors.reaction_m_s];
   plots.forEach((p, i) => {

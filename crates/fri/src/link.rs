@@ -249,6 +249,50 @@ pub struct LinkStats {
 }
 
 impl LinkStats {
+    /// The figures of a live report as named values (ROS 2 diagnostics, the operator
+    /// interface): phase, the KRC's state, quality, answer rate and miss counter, the cycle,
+    /// the counters and the timing (µs).
+    pub fn key_values(&self) -> Vec<(String, String)> {
+        let us = |x: f64| format!("{:.1}", x * 1e6);
+        let opt = |x: Option<String>| x.unwrap_or_else(|| "-".to_owned());
+        [
+            ("phase", format!("{:?}", self.phase)),
+            ("krc_state", opt(self.krc_state.map(|x| format!("{x:?}")))),
+            ("krc_quality", opt(self.krc_quality.map(|x| format!("{x:?}")))),
+            ("krc_answer_rate", format!("{:.4}", self.krc_stats.answer_rate)),
+            ("krc_miss_counter", self.krc_stats.miss_counter.to_string()),
+            ("cycle_ms", format!("{:.3}", self.cycle_s * 1e3)),
+            ("accepted", self.accepted.to_string()),
+            ("answered", self.answered.to_string()),
+            ("lost", self.lost.to_string()),
+            ("malformed", self.malformed.to_string()),
+            ("out_of_order", self.out_of_order.to_string()),
+            ("late_answers", self.overruns.to_string()),
+            ("held_cycles", (self.source_misses + self.invalid_commands).to_string()),
+            ("stale_events", self.stale_events.to_string()),
+            ("latency_last_us", us(self.latency_last_s)),
+            ("latency_mean_us", us(self.latency_mean_s)),
+            ("latency_max_us", us(self.latency_max_s)),
+            ("jitter_us", us(self.jitter_s)),
+            ("jitter_max_us", us(self.jitter_max_s)),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_owned(), v))
+        .collect()
+    }
+
+    /// Whether the link needs attention compared with `earlier` (the previous report): no
+    /// measurement yet or since a timeout, the KRC rating it below good, or answers lost,
+    /// late or held since then.
+    pub fn degraded_since(&self, earlier: &LinkStats) -> bool {
+        self.phase == LinkPhase::Waiting
+            || matches!(self.krc_quality, Some(Quality::Unacceptable | Quality::Bad))
+            || self.lost > earlier.lost
+            || self.overruns > earlier.overruns
+            || self.source_misses + self.invalid_commands
+                > earlier.source_misses + earlier.invalid_commands
+    }
+
     /// One line for a live display: phase, the KRC's state and quality (and its own view of
     /// the link: answer rate, miss counter), in→out latency, arrival jitter, and what went
     /// wrong so far.

@@ -15,7 +15,9 @@ pub mod convert;
 pub mod msg;
 pub mod node;
 pub mod publish;
+pub mod status;
 
 pub use config::{Network, RosConfig};
 pub use node::{NodeError, RosNode, RosRobot, Summary};
 pub use publish::{ExtraStatus, Level, StatusSource};
+pub use status::StatusPublisher;

@@ -233,17 +233,19 @@ pub fn diagnostic_array(
             ],
         },
     ];
-    for source in extra {
-        let s = source.status();
-        status.push(DiagnosticStatus {
-            level: s.level as u8,
-            name: s.name,
-            message: s.message,
-            hardware_id: String::new(),
-            values: s.values.into_iter().map(|(key, value)| KeyValue { key, value }).collect(),
-        });
-    }
+    status.extend(extra.iter_mut().map(|source| extra_status(source.status())));
     DiagnosticArray { header, status }
+}
+
+/// A caller's status as a `diagnostic_msgs/DiagnosticStatus`.
+pub fn extra_status(s: ExtraStatus) -> DiagnosticStatus {
+    DiagnosticStatus {
+        level: s.level as u8,
+        name: s.name,
+        message: s.message,
+        hardware_id: String::new(),
+        values: s.values.into_iter().map(|(key, value)| KeyValue { key, value }).collect(),
+    }
 }
 
 /// Green (risk 0) to red (risk 1).

@@ -31,6 +31,22 @@ pub struct View {
     /// Control cycles that missed their deadline (or, simulated, ticks that fell behind real
     /// time).
     pub deadline_misses: u64,
+    /// The robot link's live status, when the session drives the robot over one (e.g. KUKA
+    /// FRI: quality, latency, jitter, misses).
+    pub robot_link: Option<RobotLink>,
+}
+
+/// A robot link's live status as the page shows it.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RobotLink {
+    /// The link's kind, e.g. `"fri"`.
+    pub name: String,
+    /// Commanding normally (no loss, late answers or poor quality since the last report).
+    pub ok: bool,
+    /// One line for the status panel.
+    pub summary: String,
+    /// Named figures.
+    pub values: Vec<(String, String)>,
 }
 
 /// A controller with its robot and sensors, as the server drives it.

@@ -124,37 +124,47 @@ impl Session for SimSession {
     }
 
     fn view(&mut self, out: &mut View) {
-        let scene = self.sim.scene();
-        let parts = BODY_PARTS.min(scene.len());
-        let obstacles = self.sim.world().obstacles.len().min(scene.len() - parts);
-        out.operator.clear();
-        out.operator.extend(scene[..parts].iter().map(WireSolid::from_solid));
-        out.obstacles.clear();
-        out.obstacles.extend(scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
+        simulation_view(&self.sim, &self.model, &mut self.points, out);
         out.deadline_misses = self.misses;
-        // Depth points, decimated to about MAX_DEPTH_POINTS over all cameras.
-        self.points.clear();
-        let frames: Vec<_> = self.sim.depth_frames().collect();
-        let pixels: usize = frames.iter().map(|(_, im)| im.valid_count()).sum();
-        let stride = ((pixels as f64 / MAX_DEPTH_POINTS as f64).sqrt().ceil() as u32).max(1);
-        for (cam, image) in frames {
-            let intr = cam.intrinsics();
-            for v in (0..image.height()).step_by(stride as usize) {
-                for u in (0..image.width()).step_by(stride as usize) {
-                    if let Some(z) = image.get(u, v) {
-                        let p = intr.unproject(u as f64, v as f64, z as f64);
-                        self.points.push(cam.cam_to_world(&p));
-                    }
-                }
-            }
-        }
-        out.depth_points.clear();
-        let diag = self.sim.controller().diagnostics();
-        let params = self.sim.controller().params();
-        depth_risk(self.points.iter().copied(), diag, &self.model, params, &mut out.depth_points);
     }
 
     fn default_calibration(&self) -> Calibration {
         Calibration::standing_at(operator_origin(&self.scenario))
     }
+}
+
+/// What the page shows of a simulation besides the diagnostics: the operator's body, the
+/// obstacles and the depth points of every camera, decimated to about [`MAX_DEPTH_POINTS`]
+/// and coloured by risk. `points` is scratch space.
+pub fn simulation_view(
+    sim: &Simulation,
+    model: &RobotModel,
+    points: &mut Vec<Vector3<f64>>,
+    out: &mut View,
+) {
+    let scene = sim.scene();
+    let parts = BODY_PARTS.min(scene.len());
+    let obstacles = sim.world().obstacles.len().min(scene.len() - parts);
+    out.operator.clear();
+    out.operator.extend(scene[..parts].iter().map(WireSolid::from_solid));
+    out.obstacles.clear();
+    out.obstacles.extend(scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
+    points.clear();
+    let pixels: usize = sim.depth_frames().map(|(_, im)| im.valid_count()).sum();
+    let stride = ((pixels as f64 / MAX_DEPTH_POINTS as f64).sqrt().ceil() as u32).max(1);
+    for (cam, image) in sim.depth_frames() {
+        let intr = cam.intrinsics();
+        for v in (0..image.height()).step_by(stride as usize) {
+            for u in (0..image.width()).step_by(stride as usize) {
+                if let Some(z) = image.get(u, v) {
+                    let p = intr.unproject(u as f64, v as f64, z as f64);
+                    points.push(cam.cam_to_world(&p));
+                }
+            }
+        }
+    }
+    out.depth_points.clear();
+    let diag = sim.controller().diagnostics();
+    let params = sim.controller().params();
+    depth_risk(points.iter().copied(), diag, model, params, &mut out.depth_points);
 }

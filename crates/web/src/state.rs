@@ -138,6 +138,7 @@ struct State<'a> {
     errors: Errors,
     ssm: Ssm,
     deadline_misses: u64,
+    robot_link: Option<&'a crate::session::RobotLink>,
     calibration: CalibrationOut,
     session_error: Option<&'a str>,
 }
@@ -279,6 +280,9 @@ impl StateBuilder {
         if inp.view.deadline_misses > 0 {
             warnings.push("deadline_misses");
         }
+        if inp.view.robot_link.as_ref().is_some_and(|l| !l.ok) {
+            warnings.push("robot_link");
+        }
         if inp.session_error.is_some() {
             warnings.push("session_stopped");
         }
@@ -331,6 +335,7 @@ impl StateBuilder {
                 min_clearance_m: fin(d.min_clearance),
             },
             deadline_misses: inp.view.deadline_misses,
+            robot_link: inp.view.robot_link.as_ref(),
             calibration: CalibrationOut {
                 rotation: std::array::from_fn(|k| c.rotation[(k / 3, k % 3)]),
                 translation: v3(&c.translation),

@@ -8,8 +8,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use tandem_control::{Controller, ControllerParams, Perception};
 use tandem_fri::controller::{ControllerSource, LiveController, NoInputs};
-use tandem_fri::{Link, Runner};
+use tandem_fri::{Link, LinkPhase, LinkStats, Runner, RunnerHandle};
 use tandem_model::RobotModel;
+use tandem_ros::config::{Network, NodeConfig};
+use tandem_ros::{ExtraStatus, Level, StatusPublisher};
 
 /// Arguments of `tandem fri`.
 #[derive(clap::Args)]
@@ -33,6 +35,33 @@ pub struct Args {
     /// No live status line (phase, KRC quality, latency, jitter, misses) on stderr.
     #[arg(long)]
     quiet: bool,
+    /// Also publish the link's status on ROS 2 `/diagnostics` (DiagnosticArray, 2 Hz) in this
+    /// DDS domain, as node `tandem_fri` — DDS on loopback only unless `--ros-all-interfaces`.
+    #[arg(long, value_name = "DOMAIN")]
+    ros_domain: Option<u16>,
+    /// With `--ros-domain`: DDS on every interface (multi-machine; docs/ros2.md).
+    #[arg(long, requires = "ros_domain")]
+    ros_all_interfaces: bool,
+}
+
+/// The link's live status as a ROS 2 diagnostic: ERROR while no measurement arrives, WARN when
+/// it degraded since the last report ([`tandem_fri::LinkStats::degraded_since`]), OK otherwise.
+fn link_status(handle: &RunnerHandle, last: &mut LinkStats) -> ExtraStatus {
+    let s = handle.stats();
+    let level = if s.phase == LinkPhase::Waiting {
+        Level::Error
+    } else if s.degraded_since(last) {
+        Level::Warn
+    } else {
+        Level::Ok
+    };
+    *last = s;
+    ExtraStatus {
+        name: "tandem: fri link".into(),
+        level,
+        message: s.status_line(),
+        values: s.key_values(),
+    }
 }
 
 /// Runs `tandem fri`: prints the link's and the controller's counters at the end.
@@ -83,7 +112,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     });
+    let status = match args.ros_domain {
+        Some(domain_id) => {
+            let node = NodeConfig {
+                name: "tandem_fri".into(),
+                domain_id,
+                network: if args.ros_all_interfaces { Network::All } else { Network::Loopback },
+                ..NodeConfig::default()
+            };
+            let (h, mut last) = (handle.clone(), LinkStats::default());
+            let source = move || link_status(&h, &mut last);
+            let p = StatusPublisher::start(&node, "/diagnostics", 2.0, vec![Box::new(source)])
+                .context("ROS 2 status publisher")?;
+            eprintln!("tandem fri: link status on ROS 2 /diagnostics, domain {domain_id}");
+            Some(p)
+        }
+        None => None,
+    };
     runner.run(&mut source)?;
+    if let Some(p) = status {
+        println!("ros_status_arrays: {}", p.stop());
+    }
     let link = handle.stats();
     let s = source.stats;
     println!("accepted: {}", link.accepted);

@@ -10,12 +10,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use std::sync::{Arc, Mutex};
+
 use serde::Serialize;
-use tandem_control::StepOutput;
-use tandem_fri::controller::{ControllerSource, CycleStep};
-use tandem_fri::{JOINTS, Link, LinkConfig, Runner, RunnerHandle};
-use tandem_model::RobotModel;
-use tandem_sim::{RunOptions, Scenario, SimError, Simulation, Summary, output};
+use tandem_fri::controller::ControllerSource;
+use tandem_fri::{Link, LinkConfig, Runner};
+use tandem_sim::{RunOptions, Scenario, Simulation, Summary, output};
+
+use crate::linked::{AtEnd, LinkedSimulation};
 
 /// Arguments of `tandem run`.
 #[derive(clap::Args)]
@@ -118,45 +120,6 @@ struct FriOptions {
     live_status: bool,
 }
 
-/// The simulated world around the controller, stepped once per FRI command cycle with the
-/// KRC's state; the run ends when the scenario does.
-struct LinkedSimulation {
-    sim: Simulation,
-    runner: RunnerHandle,
-    error: Option<SimError>,
-}
-
-impl CycleStep for LinkedSimulation {
-    fn model(&self) -> &RobotModel {
-        self.sim.controller().model()
-    }
-
-    fn follow_cycle(&mut self, cycle: f64) -> bool {
-        (self.sim.controller().params().period - cycle).abs() < 1e-6
-            || self.sim.set_period(cycle).is_ok()
-    }
-
-    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
-        if self.sim.finished() || self.error.is_some() {
-            self.runner.stop();
-            return None;
-        }
-        match self.sim.step_measured(q, qd) {
-            Ok(out) => Some(out),
-            Err(e) => {
-                self.error = Some(e);
-                self.runner.stop();
-                None
-            }
-        }
-    }
-
-    fn after_answer(&mut self) {
-        // Ground truth and the row of the cycle, once its command is on its way.
-        self.sim.complete_cycle();
-    }
-}
-
 /// The link's figures of a run through FRI (`link.json`).
 #[derive(Serialize)]
 struct LinkReport {
@@ -193,11 +156,12 @@ fn run_through_fri(
     let sim = Simulation::new(scenario, options).context("simulation")?;
     let config = LinkConfig::for_model(sim.controller().model(), fri.stale_cycles)
         .map_err(anyhow::Error::msg)?;
+    let sim = Arc::new(Mutex::new(sim));
     let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
     let listen = fri.listen;
     let mut runner = Runner::bind(listen, link)
         .with_context(|| format!("binding {listen} for the KRC's packets"))?;
-    let world = LinkedSimulation { sim, runner: runner.handle(), error: None };
+    let world = LinkedSimulation::new(sim.clone(), runner.handle(), AtEnd::Stop);
     let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
     eprintln!("tandem run: waiting for the KRC's packets on {}", runner.local_addr()?);
     let (handle, timeout, live) = (runner.handle(), fri.timeout, fri.live_status);
@@ -231,8 +195,8 @@ fn run_through_fri(
     let ended_early = watchdog.join().unwrap_or(Some("the watchdog failed"));
     let stats = source.stats;
     let link = runner.into_link();
-    let world = source.into_stepper();
-    if let Some(e) = world.error {
+    let mut world = source.into_stepper();
+    if let Some(e) = world.error.take() {
         return Err(e).context("simulation");
     }
     let s = *link.stats();
@@ -260,5 +224,8 @@ fn run_through_fri(
         controller_resyncs: stats.resyncs,
         controller_failed_steps: stats.failed_steps,
     };
-    Ok((world.sim.finish(), report, ended_early))
+    drop(world);
+    let sim = Arc::into_inner(sim).context("the simulation is still shared")?;
+    let sim = sim.into_inner().unwrap_or_else(|e| e.into_inner());
+    Ok((sim.finish(), report, ended_early))
 }

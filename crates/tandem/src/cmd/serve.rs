@@ -4,9 +4,21 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
 use anyhow::Context;
-use tandem_sim::Scenario;
-use tandem_web::{Limits, Server, ServerConfig};
+use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
+use tandem_fri::controller::ControllerSource;
+use tandem_fri::{Link, LinkConfig, LinkStats, Runner, RunnerHandle};
+use tandem_model::RobotModel;
+use tandem_model::nalgebra::Vector3;
+use tandem_sim::{RunOptions, Scenario, Simulation};
+use tandem_web::protocol::Applied;
+use tandem_web::session::RobotLink;
+use tandem_web::{Calibration, Limits, Server, ServerConfig, Session, View};
+
+use crate::linked::{AtEnd, LinkedSimulation, lock};
 
 /// Arguments of `tandem serve`.
 #[derive(clap::Args)]
@@ -26,12 +38,18 @@ pub struct Args {
     /// sensing, instead of the full simulation.
     #[arg(long)]
     pub runtime: bool,
+    /// Drive a KRC over FRI (`tandem krc-sim` or a real one) instead of the simulated robot:
+    /// listen for its measurement packets here; the page shows the link's live status.
+    #[arg(long, value_name = "ADDR:PORT", conflicts_with = "runtime")]
+    pub fri_listen: Option<SocketAddr>,
 }
 
 /// Runs `tandem serve` until the process is stopped.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
-    let session: Box<dyn tandem_web::Session> = if args.runtime {
+    let session: Box<dyn tandem_web::Session> = if let Some(listen) = args.fri_listen {
+        Box::new(FriSession::start(&scenario, listen)?)
+    } else if args.runtime {
         Box::new(tandem_web::runtime_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
     } else {
         Box::new(tandem_web::sim_session::SimSession::new(&scenario).map_err(anyhow::Error::msg)?)
@@ -42,7 +60,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         limits: Limits::default(),
     };
     let server = Server::start(config, session).context("starting the server")?;
-    let kind = if args.runtime { "runtime, simulated robot" } else { "simulation" };
+    let kind = match (args.fri_listen, args.runtime) {
+        (Some(_), _) => "simulation, robot over FRI",
+        (None, true) => "runtime, simulated robot",
+        (None, false) => "simulation",
+    };
     println!("tandem serve: {} ({kind}) on {}", scenario.name, server.url());
     if let Some(token) = server.token() {
         println!("tandem serve: token {token} (needed for commands and the head stream)");
@@ -51,5 +73,135 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::io::stdout().flush()?;
     loop {
         std::thread::park();
+    }
+}
+
+/// The simulated world with the robot on an FRI link: the link's thread steps the simulation
+/// once per command packet; the page reads it between cycles and shows the link's status.
+struct FriSession {
+    sim: Arc<Mutex<Simulation>>,
+    model: RobotModel,
+    scenario: Scenario,
+    link: RunnerHandle,
+    thread: Option<JoinHandle<Result<(), String>>>,
+    ended: Option<String>,
+    last: LinkStats,
+    points: Vec<Vector3<f64>>,
+}
+
+impl FriSession {
+    fn start(scenario: &Scenario, listen: SocketAddr) -> anyhow::Result<FriSession> {
+        let options = RunOptions { live: true, real_time: true, ..RunOptions::default() };
+        let sim = Simulation::new(scenario, &options).context("simulation")?;
+        let model = sim.controller().model().clone();
+        let config = LinkConfig::for_model(&model, 3).map_err(anyhow::Error::msg)?;
+        let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut runner = Runner::bind(listen, link)
+            .with_context(|| format!("binding {listen} for the KRC's packets"))?;
+        let handle = runner.handle();
+        let sim = Arc::new(Mutex::new(sim));
+        let at_end = AtEnd::Restart(Box::new((scenario.clone(), options)));
+        let world = LinkedSimulation::new(sim.clone(), handle.clone(), at_end);
+        let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
+        eprintln!("tandem serve: waiting for the KRC's packets on {}", runner.local_addr()?);
+        let thread =
+            std::thread::Builder::new().name("tandem-fri-link".into()).spawn(move || {
+                runner.run(&mut source).map_err(|e| e.to_string())?;
+                match source.into_stepper().error {
+                    Some(e) => Err(e.to_string()),
+                    None => Ok(()),
+                }
+            })?;
+        Ok(FriSession {
+            sim,
+            model,
+            scenario: scenario.clone(),
+            link: handle,
+            thread: Some(thread),
+            ended: None,
+            last: LinkStats::default(),
+            points: Vec::new(),
+        })
+    }
+}
+
+impl Drop for FriSession {
+    fn drop(&mut self) {
+        self.link.stop();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Session for FriSession {
+    fn kind(&self) -> &'static str {
+        "simulation"
+    }
+
+    fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    fn params(&self) -> ControllerParams {
+        lock(&self.sim).controller().params().clone()
+    }
+
+    fn now(&self) -> f64 {
+        lock(&self.sim).time()
+    }
+
+    fn advance(&mut self, _dt: f64) -> Result<(), String> {
+        // The link's thread steps the simulation; this only reports its end.
+        if self.thread.as_ref().is_some_and(|t| t.is_finished()) {
+            let result = self.thread.take().map(|t| t.join());
+            self.ended = Some(match result {
+                Some(Ok(Err(e))) => format!("the FRI link ended: {e}"),
+                _ => "the FRI link ended".to_owned(),
+            });
+        }
+        self.ended.clone().map_or(Ok(()), Err)
+    }
+
+    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
+        let mut sim = lock(&self.sim);
+        let t = sim.time();
+        let c = sim.controller_mut();
+        if let Some(th) = theta_d_deg {
+            c.set_theta_d(th).map_err(|e| e.to_string())?;
+        }
+        if let Some(m) = mode {
+            c.set_mode(m, t);
+        }
+        Ok(Applied { mode: c.requested_mode(), theta_d_deg: c.params().theta_d_deg })
+    }
+
+    fn set_head(&mut self, head: Option<HeadSample>) {
+        lock(&self.sim).set_head_override(head);
+    }
+
+    fn diagnostics(&mut self) -> Diagnostics {
+        *lock(&self.sim).controller().diagnostics()
+    }
+
+    fn view(&mut self, out: &mut View) {
+        tandem_web::sim_session::simulation_view(
+            &lock(&self.sim),
+            &self.model,
+            &mut self.points,
+            out,
+        );
+        let s = self.link.stats();
+        out.robot_link = Some(RobotLink {
+            name: "fri".into(),
+            ok: !s.degraded_since(&self.last),
+            summary: s.status_line(),
+            values: s.key_values(),
+        });
+        self.last = s;
+    }
+
+    fn default_calibration(&self) -> Calibration {
+        Calibration::standing_at(tandem_web::runtime_session::operator_origin(&self.scenario))
     }
 }
