@@ -91,10 +91,14 @@ pub struct FrameFarm {
     in_flight: usize,
 }
 
-/// Render threads: one per core, at least two (so a frame renders while the loop runs even on
-/// one core), at most four (more frames than that are never in flight).
-fn thread_count() -> usize {
-    std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(2, 4)
+/// Render threads: as fast as possible, one per core, at least two (so a frame renders while
+/// the loop runs even on one core), at most four (more frames than that are never in flight);
+/// in the background of a real-time loop, one core is left to the loop (and its peer, e.g. a
+/// KRC simulator on the same machine): one thread per further core, at least one, at most two
+/// (30 frames a second take a tenth of a core).
+fn thread_count(background: bool) -> usize {
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+    if background { cores.saturating_sub(1).clamp(1, 2) } else { cores.clamp(2, 4) }
 }
 
 impl FrameFarm {
@@ -129,7 +133,7 @@ impl FrameFarm {
         let (done_tx, done) = channel::<Done>();
         let mut threads = Vec::new();
         let mut pipelines = Some(first);
-        for i in 0..if specs.is_empty() { 0 } else { thread_count() } {
+        for i in 0..if specs.is_empty() { 0 } else { thread_count(background) } {
             let mut cams = match pipelines.take() {
                 Some(p) => p,
                 None => build()?,
@@ -228,14 +232,17 @@ impl Drop for FrameFarm {
     }
 }
 
-/// Lowers the calling thread's priority (nice +10 on Linux, where an unprivileged process may
-/// do so to its own threads); elsewhere nothing.
+/// Lowers the calling thread's priority to the least there is: `SCHED_IDLE` on Linux (any
+/// normal thread that wakes takes the core at once; an unprivileged process may do this to its
+/// own threads), falling back to nice +19; elsewhere nothing.
 fn lower_priority() {
     #[cfg(target_os = "linux")]
-    // SAFETY: plain system calls on the calling thread's own id; a failure changes nothing.
+    // SAFETY: plain system calls on the calling thread itself; a failure changes nothing.
     unsafe {
-        let tid = libc::gettid();
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 10);
+        let param = libc::sched_param { sched_priority: 0 };
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
+            libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 19);
+        }
     }
 }
 

@@ -18,25 +18,36 @@ struct Outcome {
     krc: String,
 }
 
-fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
+/// Serialises the tests that use loopback UDP with real-time expectations (held while it lives).
+fn loopback_lock() -> std::fs::File {
     let lock =
         std::fs::File::create(std::env::temp_dir().join("tandem-fri-loopback.lock")).unwrap();
     lock.lock().unwrap();
+    lock
+}
+
+/// A free loopback UDP address.
+fn free_address() -> String {
     let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let listen = format!("127.0.0.1:{port}");
-    let out = std::env::temp_dir().join(format!("tandem-fri-experiment-{cycle_ms}ms-{port}"));
+    format!("127.0.0.1:{port}")
+}
+
+/// Starts `tandem run experiment-1 … --fri-listen listen extra… --out out` and returns it once
+/// it listens (it says so on stderr), with its stderr reader and what it said so far.
+fn start_linked_run(
+    listen: &str,
+    out: &std::path::Path,
+    extra: &[&str],
+) -> (std::process::Child, std::io::BufReader<std::process::ChildStderr>, String) {
     let mut run = Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["run", "experiment-1", "--quiet", "--no-plots", "--no-mcap", "--fri-listen"])
-        .arg(&listen)
-        .arg("--duration")
-        .arg(duration_s.to_string())
+        .args(["run", "experiment-1", "--quiet", "--no-plots", "--no-mcap", "--fri-listen", listen])
+        .args(extra)
         .arg("--out")
-        .arg(&out)
+        .arg(out)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // The KRC starts once the run listens (it says so on stderr); the rest of stderr is kept.
     let mut stderr = std::io::BufReader::new(run.stderr.take().unwrap());
     let mut said = String::new();
     while !said.contains("waiting for the KRC") {
@@ -46,6 +57,16 @@ fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
         }
         said += &line;
     }
+    (run, stderr, said)
+}
+
+fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
+    let _lock = loopback_lock();
+    let listen = free_address();
+    let out = std::env::temp_dir()
+        .join(format!("tandem-fri-experiment-{cycle_ms}ms-{}", std::process::id()));
+    let duration = duration_s.to_string();
+    let (mut run, mut stderr, said) = start_linked_run(&listen, &out, &["--duration", &duration]);
     let rest = std::thread::spawn(move || {
         let mut s = String::new();
         std::io::Read::read_to_string(&mut stderr, &mut s).map(|_| s).unwrap_or_default()
@@ -128,26 +149,10 @@ fn experiment_1_drives_the_simulated_krc_at_1_ms() {
 
 #[test]
 fn a_krc_that_goes_silent_ends_the_run_with_an_error() {
-    let lock =
-        std::fs::File::create(std::env::temp_dir().join("tandem-fri-loopback.lock")).unwrap();
-    lock.lock().unwrap();
-    let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let listen = format!("127.0.0.1:{port}");
-    let out = std::env::temp_dir().join(format!("tandem-fri-silent-{port}"));
-    let mut run = Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["run", "experiment-1", "--quiet", "--no-plots", "--no-mcap", "--fri-listen"])
-        .arg(&listen)
-        .args(["--fri-timeout", "0.5", "--out"])
-        .arg(&out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut stderr = std::io::BufReader::new(run.stderr.take().unwrap());
-    let mut said = String::new();
-    while !said.contains("waiting for the KRC") {
-        assert!(std::io::BufRead::read_line(&mut stderr, &mut said).unwrap() > 0, "{said}");
-    }
+    let _lock = loopback_lock();
+    let listen = free_address();
+    let out = std::env::temp_dir().join(format!("tandem-fri-silent-{}", std::process::id()));
+    let (mut run, mut stderr, _) = start_linked_run(&listen, &out, &["--fri-timeout", "0.5"]);
     // 600 cycles of a KRC (3 s: monitor, then command mode), then silence.
     let krc = Command::new(env!("CARGO_BIN_EXE_tandem"))
         .args(["krc-sim", "--remote", &listen, "--quiet", "--cycles=600", "--cycle-ms=5"])

@@ -12,7 +12,7 @@ use tandem_sim::{RunOptions, Scenario, Simulation};
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
 use crate::runtime_session::operator_origin;
-use crate::session::{Session, View};
+use crate::session::{Session, View, apply_choice};
 use crate::state::{WireSolid, depth_risk};
 
 /// The most depth points sent per snapshot (all cameras together).
@@ -104,14 +104,7 @@ impl Session for SimSession {
 
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
         let t = self.sim.time();
-        let c = self.sim.controller_mut();
-        if let Some(th) = theta_d_deg {
-            c.set_theta_d(th).map_err(|e| e.to_string())?;
-        }
-        if let Some(m) = mode {
-            c.set_mode(m, t);
-        }
-        Ok(Applied { mode: c.requested_mode(), theta_d_deg: c.params().theta_d_deg })
+        apply_choice(self.sim.controller_mut(), t, mode, theta_d_deg)
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {

@@ -166,14 +166,7 @@ impl Session for FriSession {
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
         let mut sim = lock(&self.sim);
         let t = sim.time();
-        let c = sim.controller_mut();
-        if let Some(th) = theta_d_deg {
-            c.set_theta_d(th).map_err(|e| e.to_string())?;
-        }
-        if let Some(m) = mode {
-            c.set_mode(m, t);
-        }
-        Ok(Applied { mode: c.requested_mode(), theta_d_deg: c.params().theta_d_deg })
+        tandem_web::session::apply_choice(sim.controller_mut(), t, mode, theta_d_deg)
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {
