@@ -89,7 +89,7 @@ fn the_udp_runner_loop_does_not_allocate() {
         counting(false);
         source.calls
     });
-    let cfg = KrcConfig { cycles: Some(300), ..KrcConfig::lwr4(Duration::from_millis(2)) };
+    let cfg = KrcConfig { cycles: Some(800), ..KrcConfig::lwr4(Duration::from_millis(2)) };
     let report =
         KrcSim::bind(local, remote, cfg).unwrap().run(&AtomicBool::new(false), |_| {}).unwrap();
     // A reader of the live statistics on this thread while the runner runs is fine too.
