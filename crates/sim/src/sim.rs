@@ -447,6 +447,10 @@ impl Simulation {
                 let cam = &mut self.cameras[ci];
                 let mut frame = match cam.spare.pop() {
                     Some(f) => f,
+                    // Paced by the wall clock with every buffer still rendering: the frame is
+                    // dropped, as a camera driver drops frames its consumer is behind on (no
+                    // allocation in the loop, no backlog that grows).
+                    None if self.options.real_time => continue,
                     None => Frame::for_camera(ci, &self.farm.cameras()[ci]),
                 };
                 let qc = interpolate(&self.history, tc, n);
