@@ -31,9 +31,6 @@ use crate::packet::{
 use crate::runner::is_transient;
 use crate::stats::LatencyHistogram;
 
-/// Polling period of the simulator's socket while an answer is awaited.
-const POLL: Duration = Duration::from_micros(50);
-
 /// A fault the simulator can inject.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FaultKind {
@@ -316,6 +313,10 @@ pub struct KrcReport {
     pub missed: u64,
     /// Answers to an older measurement.
     pub late_answers: u64,
+    /// Of the late answers, those that came more than a cycle after their measurement was
+    /// sent: the remote (or the machine under it) took too long. The others were answered
+    /// within a cycle of the send, but the simulator itself had sent late (see `wake_late`).
+    pub late_answers_slow_remote: u64,
     /// Second answers to the same measurement.
     pub duplicate_answers: u64,
     /// Answers that did not decode.
@@ -344,6 +345,12 @@ pub struct KrcReport {
     pub final_state: Option<InterfaceState>,
     /// Round trip: measurement sent → answer received.
     pub round_trip: LatencyHistogram,
+    /// How late each cycle started after its deadline `start + k·T`: the simulator's own
+    /// scheduling, the machine's floor for any periodic thread on it (what `cyclictest`
+    /// measures).
+    pub wake_late: LatencyHistogram,
+    /// Cycles that started more than a tenth of the cycle late.
+    pub late_wakes: u64,
     /// Per-cycle trace (empty unless `record_trace`).
     pub trace: Vec<TraceRow>,
 }
@@ -358,6 +365,7 @@ impl fmt::Display for KrcReport {
         writeln!(f, "answered: {}", self.answered)?;
         writeln!(f, "missed: {}", self.missed)?;
         writeln!(f, "late_answers: {}", self.late_answers)?;
+        writeln!(f, "late_answers_slow_remote: {}", self.late_answers_slow_remote)?;
         writeln!(f, "duplicate_answers: {}", self.duplicate_answers)?;
         writeln!(f, "malformed_answers: {}", self.malformed_answers)?;
         writeln!(f, "foreign_datagrams: {}", self.foreign_datagrams)?;
@@ -372,9 +380,17 @@ impl fmt::Display for KrcReport {
         writeln!(f, "final_q_rad: {:?}", self.final_q)?;
         writeln!(f, "round_trip_median_us: {}", us(rt.quantile(0.5)))?;
         writeln!(f, "round_trip_p99_us: {}", us(rt.quantile(0.99)))?;
-        write!(f, "round_trip_max_us: {}", rt.max().as_micros())
+        writeln!(f, "round_trip_max_us: {}", rt.max().as_micros())?;
+        let w = &self.wake_late;
+        writeln!(f, "late_wakes: {}", self.late_wakes)?;
+        writeln!(f, "wake_late_median_us: {}", us(w.quantile(0.5)))?;
+        writeln!(f, "wake_late_p99_us: {}", us(w.quantile(0.99)))?;
+        write!(f, "wake_late_max_us: {}", w.max().as_micros())
     }
 }
+
+/// How many send times are kept to judge late answers.
+const SENT_RING: usize = 16;
 
 /// The measurement awaiting its answer.
 #[derive(Debug, Clone, Copy)]
@@ -396,6 +412,8 @@ pub struct KrcSim {
     seq: u16,
     reflected: u16,
     pending: Option<Pending>,
+    /// Send times of the last measurements, by sequence counter modulo the ring's length.
+    sent_at: [(u16, Option<Instant>); SENT_RING],
     held: Option<[u8; MSR_SIZE]>,
     q: [f64; JOINTS],
     setpoint: [f64; JOINTS],
@@ -420,6 +438,7 @@ impl KrcSim {
             seq: 0,
             reflected: 0,
             pending: None,
+            sent_at: [(0, None); SENT_RING],
             held: None,
             q: cfg.q_init,
             setpoint: cfg.q_init,
@@ -443,12 +462,18 @@ impl KrcSim {
         stop: &AtomicBool,
         mut progress: impl FnMut(&KrcReport),
     ) -> io::Result<KrcReport> {
+        tandem_rt::precise_timers();
         let t = self.cfg.cycle;
         let start = Instant::now();
         let every = (1.0 / t.as_secs_f64()).round().max(1.0) as u64;
         let mut k = 0u64;
+        let late_wake = t / 10;
         while self.cfg.cycles.is_none_or(|n| k < n) && !stop.load(Ordering::Relaxed) {
-            self.receive_until(start + t.saturating_mul(u32::try_from(k).unwrap_or(u32::MAX)))?;
+            let deadline = start + t.saturating_mul(u32::try_from(k).unwrap_or(u32::MAX));
+            self.receive_until(deadline)?;
+            let late = deadline.elapsed();
+            self.report.wake_late.record(late);
+            self.report.late_wakes += u64::from(late > late_wake);
             self.cycle(k)?;
             k += 1;
             if k.is_multiple_of(every) {
@@ -463,10 +488,9 @@ impl KrcSim {
         Ok(self.report)
     }
 
-    /// Waits for the deadline, taking in answers. The socket is non-blocking and polled every
-    /// [`POLL`] until the pending measurement is answered, then the thread sleeps to the
-    /// deadline: a blocking receive timeout would be rounded up to the kernel's tick (up to
-    /// 4 ms), far coarser than a 1 ms cycle.
+    /// Waits for the deadline, taking in every datagram as it arrives: the thread blocks on
+    /// the socket with a high-resolution timeout ([`tandem_rt::wait_readable`]) until a datagram comes or the
+    /// deadline passes, so an answer is seen within microseconds and the cycle starts on time.
     fn receive_until(&mut self, deadline: Instant) -> io::Result<()> {
         let mut buf = [0u8; 2048];
         loop {
@@ -481,9 +505,7 @@ impl KrcSim {
             if now >= deadline {
                 return Ok(());
             }
-            let answered = self.pending.is_none_or(|p| p.answer.is_some());
-            let nap = if answered { deadline - now } else { (deadline - now).min(POLL) };
-            std::thread::sleep(nap);
+            tandem_rt::wait_readable(&self.socket, deadline - now)?;
         }
     }
 
@@ -508,7 +530,14 @@ impl KrcSim {
                     self.report.round_trip.record(rt);
                 }
             }
-            _ => self.report.late_answers += 1,
+            _ => {
+                self.report.late_answers += 1;
+                let r = cmd.header.reflected_seq;
+                let (seq, sent) = self.sent_at[usize::from(r) % SENT_RING];
+                let within_a_cycle = seq == r
+                    && sent.is_some_and(|t| at.saturating_duration_since(t) <= self.cfg.cycle);
+                self.report.late_answers_slow_remote += u64::from(!within_a_cycle);
+            }
         }
     }
 
@@ -664,8 +693,9 @@ impl KrcSim {
     fn send_measurement(&mut self, k: u64, p: &MeasurementPacket) -> io::Result<()> {
         let mut buf = [0u8; MSR_SIZE];
         p.encode(&mut buf);
-        self.pending =
-            Some(Pending { seq: p.header.send_seq, sent_at: Instant::now(), answer: None });
+        let (seq, now) = (p.header.send_seq, Instant::now());
+        self.pending = Some(Pending { seq, sent_at: now, answer: None });
+        self.sent_at[usize::from(seq) % SENT_RING] = (seq, Some(now));
         let late = self.held.take();
         let fault = |kind| self.cfg.fault(kind, k);
         let duplicate = fault(FaultKind::Duplicate);

@@ -91,26 +91,53 @@ pub struct FrameFarm {
     in_flight: usize,
 }
 
-/// Render threads: as fast as possible, one per core, at least two (so a frame renders while
-/// the loop runs even on one core), at most four (more frames than that are never in flight);
-/// in the background of a real-time loop, one core is left to the loop (and its peer, e.g. a
-/// KRC simulator on the same machine): one thread per further core, at least one, at most two
-/// (30 frames a second take a tenth of a core).
-fn thread_count(background: bool) -> usize {
-    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
-    if background { cores.saturating_sub(1).clamp(1, 2) } else { cores.clamp(2, 4) }
+/// Where the render threads run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Placement {
+    /// As fast as possible: one thread per core, at least two (so a frame renders while the
+    /// loop runs even on one core), at most four (more frames than that are never in flight).
+    #[default]
+    Foreground,
+    /// Behind a wall-clock loop (a robot link, an operator interface): the threads at the
+    /// least priority ([`tandem_rt::lower_current_thread_priority`]), one core left to the loop
+    /// and its peer (e.g. a KRC simulator on the same machine), so one thread per further core,
+    /// at least one, at most two (30 frames a second take a tenth of a core). With `loop_cpu`
+    /// (the CPU the loop is pinned to) the threads run on the other CPUs only: a time-shared
+    /// loop thread, once preempted, could otherwise wait for a scheduler tick behind them.
+    Background {
+        /// The loop's CPU, kept free of render threads.
+        loop_cpu: Option<usize>,
+    },
+}
+
+impl Placement {
+    /// The CPUs the render threads are restricted to (`None`: no restriction).
+    fn cpus(self) -> Option<Vec<usize>> {
+        let Placement::Background { loop_cpu: Some(c) } = self else { return None };
+        let others: Vec<usize> = tandem_rt::allowed_cpus().into_iter().filter(|&x| x != c).collect();
+        (!others.is_empty()).then_some(others)
+    }
+
+    fn thread_count(self, cpus: Option<&[usize]>) -> usize {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+        match (self, cpus) {
+            (Placement::Foreground, _) => cores.clamp(2, 4),
+            (Placement::Background { .. }, Some(c)) => c.len().clamp(1, 2),
+            (Placement::Background { .. }, None) => cores.saturating_sub(1).clamp(1, 2),
+        }
+    }
 }
 
 impl FrameFarm {
     /// Render threads for the scenario's cameras; `static_solids` are pre-rendered once per
-    /// camera and thread; `noise_seed` seeds every camera's noise table. `background`: the
-    /// threads yield to everything else of the process (a real-time control loop beside them).
+    /// camera and thread; `noise_seed` seeds every camera's noise table; `placement`: the
+    /// threads' number, priority and CPUs.
     pub fn new(
         specs: &[CameraSpec],
         static_solids: &[Solid],
         params: ProcessingParams,
         noise_seed: u64,
-        background: bool,
+        placement: Placement,
     ) -> Result<FrameFarm, DepthError> {
         params.validate()?;
         let build = || -> Result<Vec<Pipeline>, DepthError> {
@@ -133,17 +160,23 @@ impl FrameFarm {
         let (done_tx, done) = channel::<Done>();
         let mut threads = Vec::new();
         let mut pipelines = Some(first);
-        for i in 0..if specs.is_empty() { 0 } else { thread_count(background) } {
+        let cpus = placement.cpus();
+        let count = if specs.is_empty() { 0 } else { placement.thread_count(cpus.as_deref()) };
+        for i in 0..count {
             let mut cams = match pipelines.take() {
                 Some(p) => p,
                 None => build()?,
             };
-            let (rx, tx) = (job_rx.clone(), done_tx.clone());
+            let (rx, tx, cpus) = (job_rx.clone(), done_tx.clone(), cpus.clone());
             let thread = std::thread::Builder::new()
                 .name(format!("tandem-render-{i}"))
                 .spawn(move || {
-                    if background {
-                        lower_priority();
+                    if let Some(c) = &cpus {
+                        // Best effort: the CPUs are this process's own.
+                        let _ = tandem_rt::pin_current_thread(c);
+                    }
+                    if placement != Placement::Foreground {
+                        tandem_rt::lower_current_thread_priority();
                     }
                     loop {
                         // The lock is held only to take the next job.
@@ -232,20 +265,6 @@ impl Drop for FrameFarm {
     }
 }
 
-/// Lowers the calling thread's priority to the least there is: `SCHED_IDLE` on Linux (any
-/// normal thread that wakes takes the core at once; an unprivileged process may do this to its
-/// own threads), falling back to nice +19; elsewhere nothing.
-fn lower_priority() {
-    #[cfg(target_os = "linux")]
-    // SAFETY: plain system calls on the calling thread itself; a failure changes nothing.
-    unsafe {
-        let param = libc::sched_param { sched_priority: 0 };
-        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
-            libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 19);
-        }
-    }
-}
-
 /// The seed of frame `index` of `camera` in a run seeded `seed` (SplitMix64 of the three).
 pub fn frame_seed(seed: u64, camera: usize, index: u64) -> u64 {
     let mut z = seed
@@ -286,7 +305,7 @@ mod tests {
     #[test]
     fn a_frame_is_the_same_whichever_thread_renders_it_and_in_any_order() {
         let mut farm =
-            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, false).unwrap();
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground).unwrap();
         // Eight frames in flight at once, collected in reverse order; then frame 3 again alone.
         for i in 0..8 {
             farm.launch(job(&farm, i, frame_seed(1, 0, i))).unwrap();
@@ -318,7 +337,7 @@ mod tests {
     #[test]
     fn a_frame_never_launched_is_an_error_not_a_hang() {
         let mut farm =
-            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, false).unwrap();
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground).unwrap();
         assert!(farm.collect(0, 0).is_err());
         farm.launch(job(&farm, 0, 1)).unwrap();
         assert!(farm.collect(0, 1).is_err());

@@ -12,7 +12,7 @@ use tandem_control::{
 use tandem_depth::{Capsule, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_model::{KinematicsData, MAX_DOF, forward_kinematics};
 
-use crate::frames::{Frame, FrameFarm};
+use crate::frames::{Frame, FrameFarm, Placement};
 use crate::geometry::Solid;
 use crate::record::{Frame as RecordFrame, Record, Row};
 use crate::rng::Rng;
@@ -56,6 +56,9 @@ pub struct RunOptions {
     /// is not rendered by its delivery time is delivered when it is ready, as from a late
     /// camera driver, instead of stalling the cycle (runs are then not repeatable).
     pub real_time: bool,
+    /// With `real_time`: the CPU the caller pinned the loop that steps the simulation to; the
+    /// render threads keep off it ([`crate::frames::Placement::Background`]).
+    pub loop_cpu: Option<usize>,
 }
 
 /// How long the joint history is kept \[s\] (frames are processed at their capture time).
@@ -144,7 +147,11 @@ impl Simulation {
             &world.static_solids(),
             ProcessingParams::default(),
             seed,
-            options.real_time,
+            if options.real_time {
+                Placement::Background { loop_cpu: options.loop_cpu }
+            } else {
+                Placement::Foreground
+            },
         )?;
         let mut cameras = Vec::new();
         for (i, (spec, cam)) in scenario.camera.iter().zip(farm.cameras()).enumerate() {

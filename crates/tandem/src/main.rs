@@ -1,6 +1,7 @@
 //! `tandem`: the command-line entry point. Each subcommand is one module under `cmd/`.
 
 mod cmd;
+mod cycle_thread;
 mod linked;
 mod signals;
 

@@ -42,6 +42,8 @@ pub struct Args {
     /// With `--ros-domain`: DDS on every interface (multi-machine; docs/ros2.md).
     #[arg(long, requires = "ros_domain")]
     ros_all_interfaces: bool,
+    #[command(flatten)]
+    cycle_thread: crate::cycle_thread::CycleThread,
 }
 
 /// The link's live status as a ROS 2 diagnostic: ERROR while no measurement arrives, WARN when
@@ -129,6 +131,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
+    // The status and ROS 2 threads are started: they stay time-shared.
+    let cpu = args.cycle_thread.cpu(false);
+    args.cycle_thread.apply(cpu)?;
+    eprintln!("tandem fri: link thread {}", args.cycle_thread.describe(cpu));
     runner.run(&mut source)?;
     if let Some(p) = status {
         println!("ros_status_arrays: {}", p.stop());

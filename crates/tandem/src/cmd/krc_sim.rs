@@ -36,6 +36,8 @@ pub struct Args {
     /// No progress line on stderr every second.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    cycle_thread: crate::cycle_thread::CycleThread,
 }
 
 /// Runs `tandem krc-sim`: prints the report (`key: value` lines) on stdout at the end (after
@@ -54,8 +56,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.q_init = q0.map(f64::to_radians);
     }
     let sim = KrcSim::bind(args.bind, args.remote, cfg).context("starting the simulated KRC")?;
+    let cpu = args.cycle_thread.cpu(false);
+    args.cycle_thread.apply(cpu)?;
     if !args.quiet {
-        eprintln!("krc-sim: {} → {} every {} ms", sim.local_addr()?, args.remote, args.cycle_ms);
+        eprintln!(
+            "krc-sim: {} → {} every {} ms ({})",
+            sim.local_addr()?,
+            args.remote,
+            args.cycle_ms,
+            args.cycle_thread.describe(cpu)
+        );
     }
     let quiet = args.quiet;
     let stop = crate::signals::stop_on_interrupt();

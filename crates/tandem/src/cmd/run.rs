@@ -54,6 +54,10 @@ pub struct Args {
     /// nothing for this many seconds after its first packet.
     #[arg(long, default_value_t = 2.0)]
     pub fri_timeout: f64,
+    /// With `--fri-listen`: the link thread's scheduling (by default time-shared, on the first
+    /// CPU when there are two or more, the render threads on the others).
+    #[command(flatten)]
+    pub cycle_thread: crate::cycle_thread::CycleThread,
 }
 
 fn progress(fraction: f64) {
@@ -66,6 +70,10 @@ fn progress(fraction: f64) {
 /// Runs `tandem run`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
+    if args.fri_listen.is_none() && args.cycle_thread.requested() {
+        anyhow::bail!("--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen");
+    }
+    let loop_cpu = args.fri_listen.and(args.cycle_thread.cpu(true));
     let options = RunOptions {
         seed: args.seed,
         duration_s: args.duration,
@@ -74,6 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         progress: (!args.quiet && args.fri_listen.is_none()).then_some(progress as fn(f64)),
         live: false,
         real_time: args.fri_listen.is_some(),
+        loop_cpu,
     };
     let (record, link, ended_early) = match args.fri_listen {
         None => (tandem_sim::run(&scenario, &options).context("simulation")?, None, None),
@@ -83,6 +92,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 stale_cycles: args.fri_stale_cycles,
                 timeout: Duration::from_secs_f64(args.fri_timeout.clamp(0.01, 3600.0)),
                 live_status: !args.quiet,
+                cycle_thread: args.cycle_thread.clone(),
+                cpu: loop_cpu,
             };
             let (record, link, why) = run_through_fri(&scenario, &options, &fri)?;
             (record, Some(link), why)
@@ -118,6 +129,9 @@ struct FriOptions {
     timeout: Duration,
     /// The link's status line on stderr every second.
     live_status: bool,
+    /// The link thread's scheduling, and its CPU.
+    cycle_thread: crate::cycle_thread::CycleThread,
+    cpu: Option<usize>,
 }
 
 /// The link's figures of a run through FRI (`link.json`).
@@ -191,6 +205,9 @@ fn run_through_fri(
         }
         None
     });
+    // The watchdog is started: it stays time-shared.
+    fri.cycle_thread.apply(fri.cpu)?;
+    eprintln!("tandem run: link thread {}", fri.cycle_thread.describe(fri.cpu));
     runner.run(&mut source)?;
     let ended_early = watchdog.join().unwrap_or(Some("the watchdog failed"));
     let stats = source.stats;

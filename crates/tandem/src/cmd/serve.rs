@@ -18,6 +18,7 @@ use tandem_web::protocol::Applied;
 use tandem_web::session::RobotLink;
 use tandem_web::{Calibration, Limits, Server, ServerConfig, Session, View};
 
+use crate::cycle_thread::CycleThread;
 use crate::linked::{AtEnd, LinkedSimulation, lock};
 
 /// Arguments of `tandem serve`.
@@ -42,13 +43,20 @@ pub struct Args {
     /// listen for its measurement packets here; the page shows the link's live status.
     #[arg(long, value_name = "ADDR:PORT", conflicts_with = "runtime")]
     pub fri_listen: Option<SocketAddr>,
+    /// With `--fri-listen`: the link thread's scheduling (by default time-shared, on the first
+    /// CPU when there are two or more, the render threads on the others).
+    #[command(flatten)]
+    pub cycle_thread: crate::cycle_thread::CycleThread,
 }
 
 /// Runs `tandem serve` until the process is stopped.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
+    if args.fri_listen.is_none() && args.cycle_thread.requested() {
+        anyhow::bail!("--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen");
+    }
     let session: Box<dyn tandem_web::Session> = if let Some(listen) = args.fri_listen {
-        Box::new(FriSession::start(&scenario, listen)?)
+        Box::new(FriSession::start(&scenario, listen, &args.cycle_thread)?)
     } else if args.runtime {
         Box::new(tandem_web::runtime_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
     } else {
@@ -90,8 +98,14 @@ struct FriSession {
 }
 
 impl FriSession {
-    fn start(scenario: &Scenario, listen: SocketAddr) -> anyhow::Result<FriSession> {
-        let options = RunOptions { live: true, real_time: true, ..RunOptions::default() };
+    fn start(
+        scenario: &Scenario,
+        listen: SocketAddr,
+        cycle_thread: &CycleThread,
+    ) -> anyhow::Result<FriSession> {
+        let cpu = cycle_thread.cpu(true);
+        let options =
+            RunOptions { live: true, real_time: true, loop_cpu: cpu, ..RunOptions::default() };
         let sim = Simulation::new(scenario, &options).context("simulation")?;
         let model = sim.controller().model().clone();
         let config = LinkConfig::for_model(&model, 3).map_err(anyhow::Error::msg)?;
@@ -104,14 +118,25 @@ impl FriSession {
         let world = LinkedSimulation::new(sim.clone(), handle.clone(), at_end);
         let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
         eprintln!("tandem serve: waiting for the KRC's packets on {}", runner.local_addr()?);
+        let (scheduled_tx, scheduled) = std::sync::mpsc::channel();
+        let scheduling = cycle_thread.clone();
         let thread =
             std::thread::Builder::new().name("tandem-fri-link".into()).spawn(move || {
+                let applied = scheduling.apply(cpu).map_err(|e| format!("{e:#}"));
+                let _ = scheduled_tx.send(applied.clone());
+                applied?;
                 runner.run(&mut source).map_err(|e| e.to_string())?;
                 match source.into_stepper().error {
                     Some(e) => Err(e.to_string()),
                     None => Ok(()),
                 }
             })?;
+        // The link thread is scheduled as asked before the session starts, or it fails.
+        match scheduled.recv() {
+            Ok(Ok(())) => eprintln!("tandem serve: link thread {}", cycle_thread.describe(cpu)),
+            Ok(Err(e)) => anyhow::bail!(e),
+            Err(_) => anyhow::bail!("the link thread ended before it started"),
+        }
         Ok(FriSession {
             sim,
             model,
