@@ -1,8 +1,9 @@
 //! A simulated KRC (FRI 1.x, `fri.md` Behaviour 1–4) to test a link against, over real UDP.
 //!
-//! Every cycle, at absolute deadlines `start + k·T`, the simulator
-//! 1. judges the answer to the previous measurement (on time = received before this deadline,
-//!    reflecting that packet's counter) and feeds the quality estimate;
+//! Every cycle, at deadlines `T` apart, the simulator
+//! 1. judges the answer to the previous measurement (on time = arrived at the socket before
+//!    this deadline, by the kernel's stamp, reflecting that packet's counter) and feeds the
+//!    quality estimate;
 //! 2. runs the monitor → command state machine: MON → CMD once the quality has been at least
 //!    `enter_cmd_quality` for `cmd_delay_cycles` with all drives ready; CMD → MON with the robot
 //!    stopped when the quality falls below `min_cmd_quality`, a drive reports an error, or a
@@ -10,6 +11,13 @@
 //! 3. applies the command (CMD only): a missed single answer is extrapolated, further misses
 //!    hold; the robot follows the set-point at no more than its joint speed limits;
 //! 4. sends the measurement packet, with the scheduled faults applied.
+//!
+//! A real KRC keeps its cycle in hard real time; this one runs on a general-purpose machine and
+//! can itself wake late. So that its own lateness is not charged to the remote, an answer is
+//! judged by when it arrived, not when the simulator got to read it, and a cycle that starts
+//! more than `T/10` late re-bases the schedule (the next deadline is `T` after the late send,
+//! the remote keeping a full cycle). How late it woke is reported (`wake_late`): the
+//! machine's floor for any periodic thread, what `cyclictest` measures.
 //!
 //! The reported `cmd_jnt_pos` is the KRL position the robot was in when FRI opened; the FRI
 //! offset is `set-point − cmd_jnt_pos`, so the mirror the remote must send is the set-point.
@@ -311,12 +319,9 @@ pub struct KrcReport {
     pub answered: u64,
     /// Measurements with no answer on time (dropped and corrupted ones included).
     pub missed: u64,
-    /// Answers to an older measurement.
+    /// Answers that arrived after the deadline of their measurement (reflecting an older
+    /// counter, or read after the deadline had passed).
     pub late_answers: u64,
-    /// Of the late answers, those that came more than a cycle after their measurement was
-    /// sent: the remote (or the machine under it) took too long. The others were answered
-    /// within a cycle of the send, but the simulator itself had sent late (see `wake_late`).
-    pub late_answers_slow_remote: u64,
     /// Second answers to the same measurement.
     pub duplicate_answers: u64,
     /// Answers that did not decode.
@@ -349,7 +354,7 @@ pub struct KrcReport {
     /// scheduling, the machine's floor for any periodic thread on it (what `cyclictest`
     /// measures).
     pub wake_late: LatencyHistogram,
-    /// Cycles that started more than a tenth of the cycle late.
+    /// Cycles that started more than a tenth of the cycle late (each re-based the schedule).
     pub late_wakes: u64,
     /// Per-cycle trace (empty unless `record_trace`).
     pub trace: Vec<TraceRow>,
@@ -365,7 +370,6 @@ impl fmt::Display for KrcReport {
         writeln!(f, "answered: {}", self.answered)?;
         writeln!(f, "missed: {}", self.missed)?;
         writeln!(f, "late_answers: {}", self.late_answers)?;
-        writeln!(f, "late_answers_slow_remote: {}", self.late_answers_slow_remote)?;
         writeln!(f, "duplicate_answers: {}", self.duplicate_answers)?;
         writeln!(f, "malformed_answers: {}", self.malformed_answers)?;
         writeln!(f, "foreign_datagrams: {}", self.foreign_datagrams)?;
@@ -389,9 +393,6 @@ impl fmt::Display for KrcReport {
     }
 }
 
-/// How many send times are kept to judge late answers.
-const SENT_RING: usize = 16;
-
 /// The measurement awaiting its answer.
 #[derive(Debug, Clone, Copy)]
 struct Pending {
@@ -412,8 +413,6 @@ pub struct KrcSim {
     seq: u16,
     reflected: u16,
     pending: Option<Pending>,
-    /// Send times of the last measurements, by sequence counter modulo the ring's length.
-    sent_at: [(u16, Option<Instant>); SENT_RING],
     held: Option<[u8; MSR_SIZE]>,
     q: [f64; JOINTS],
     setpoint: [f64; JOINTS],
@@ -429,6 +428,7 @@ impl KrcSim {
         cfg.validate()?;
         let socket = UdpSocket::bind(bind)?;
         socket.set_nonblocking(true)?;
+        tandem_rt::enable_arrival_stamps(&socket)?;
         Ok(Self {
             socket,
             remote,
@@ -438,7 +438,6 @@ impl KrcSim {
             seq: 0,
             reflected: 0,
             pending: None,
-            sent_at: [(0, None); SENT_RING],
             held: None,
             q: cfg.q_init,
             setpoint: cfg.q_init,
@@ -464,24 +463,26 @@ impl KrcSim {
     ) -> io::Result<KrcReport> {
         tandem_rt::precise_timers();
         let t = self.cfg.cycle;
-        let start = Instant::now();
+        let mut deadline = Instant::now();
         let every = (1.0 / t.as_secs_f64()).round().max(1.0) as u64;
         let mut k = 0u64;
-        let late_wake = t / 10;
         while self.cfg.cycles.is_none_or(|n| k < n) && !stop.load(Ordering::Relaxed) {
-            let deadline = start + t.saturating_mul(u32::try_from(k).unwrap_or(u32::MAX));
             self.receive_until(deadline)?;
             let late = deadline.elapsed();
             self.report.wake_late.record(late);
-            self.report.late_wakes += u64::from(late > late_wake);
+            if late > t / 10 {
+                self.report.late_wakes += 1;
+                deadline = Instant::now();
+            }
             self.cycle(k)?;
+            deadline += t;
             k += 1;
             if k.is_multiple_of(every) {
                 progress(&self.report);
             }
         }
         // The last measurement gets its cycle to be answered.
-        self.receive_until(start + t.saturating_mul(u32::try_from(k).unwrap_or(u32::MAX)))?;
+        self.receive_until(deadline)?;
         self.judge_answer();
         self.report.final_q = self.q;
         self.report.final_state = Some(self.state);
@@ -495,8 +496,8 @@ impl KrcSim {
         let mut buf = [0u8; 2048];
         loop {
             loop {
-                match self.socket.recv_from(&mut buf) {
-                    Ok((n, from)) => self.on_datagram(&buf[..n], from),
+                match tandem_rt::recv_stamped(&self.socket, &mut buf) {
+                    Ok(r) => self.on_datagram(&buf[..r.len], r.from, r.arrived, deadline),
                     Err(e) if is_transient(&e) => break,
                     Err(e) => return Err(e),
                 }
@@ -509,8 +510,8 @@ impl KrcSim {
         }
     }
 
-    fn on_datagram(&mut self, b: &[u8], from: SocketAddr) {
-        let at = Instant::now();
+    /// One datagram that arrived at `at`, read while waiting for `deadline`.
+    fn on_datagram(&mut self, b: &[u8], from: SocketAddr, at: Instant, deadline: Instant) {
         if from != self.remote {
             self.report.foreign_datagrams += 1;
             return;
@@ -521,7 +522,7 @@ impl KrcSim {
         };
         self.reflected = cmd.header.send_seq;
         match &mut self.pending {
-            Some(p) if p.seq == cmd.header.reflected_seq => {
+            Some(p) if p.seq == cmd.header.reflected_seq && at <= deadline => {
                 if p.answer.is_some() {
                     self.report.duplicate_answers += 1;
                 } else {
@@ -530,14 +531,7 @@ impl KrcSim {
                     self.report.round_trip.record(rt);
                 }
             }
-            _ => {
-                self.report.late_answers += 1;
-                let r = cmd.header.reflected_seq;
-                let (seq, sent) = self.sent_at[usize::from(r) % SENT_RING];
-                let within_a_cycle = seq == r
-                    && sent.is_some_and(|t| at.saturating_duration_since(t) <= self.cfg.cycle);
-                self.report.late_answers_slow_remote += u64::from(!within_a_cycle);
-            }
+            _ => self.report.late_answers += 1,
         }
     }
 
@@ -693,9 +687,8 @@ impl KrcSim {
     fn send_measurement(&mut self, k: u64, p: &MeasurementPacket) -> io::Result<()> {
         let mut buf = [0u8; MSR_SIZE];
         p.encode(&mut buf);
-        let (seq, now) = (p.header.send_seq, Instant::now());
-        self.pending = Some(Pending { seq, sent_at: now, answer: None });
-        self.sent_at[usize::from(seq) % SENT_RING] = (seq, Some(now));
+        self.pending =
+            Some(Pending { seq: p.header.send_seq, sent_at: Instant::now(), answer: None });
         let late = self.held.take();
         let fault = |kind| self.cfg.fault(kind, k);
         let duplicate = fault(FaultKind::Duplicate);
@@ -821,5 +814,34 @@ mod tests {
         for c in bad {
             assert!(matches!(c.validate(), Err(KrcError::Config(_))), "{c:?}");
         }
+    }
+
+    /// An answer counts by when it arrived at the socket: one that arrived before the deadline
+    /// is on time even if the simulator reads it later (its own lateness), one that arrived
+    /// after it is late; a second answer to the same measurement is a duplicate.
+    #[test]
+    fn an_answer_is_judged_by_its_arrival_not_by_when_it_is_read() {
+        let remote: SocketAddr = "127.0.0.1:9".parse().unwrap();
+        let cfg = KrcConfig::lwr4(Duration::from_millis(1));
+        let mut krc = KrcSim::bind("127.0.0.1:0".parse().unwrap(), remote, cfg).unwrap();
+        let sent = Instant::now();
+        let deadline = sent + Duration::from_millis(1);
+        let mut b = [0u8; crate::packet::CMD_SIZE];
+        let answer = CommandPacket {
+            header: Header { send_seq: 1, reflected_seq: 5 },
+            ..CommandPacket::default()
+        };
+        answer.encode(&mut b);
+        let us = Duration::from_micros(1);
+        krc.pending = Some(Pending { seq: 5, sent_at: sent, answer: None });
+        krc.on_datagram(&b, remote, deadline + us, deadline);
+        assert_eq!(krc.report.late_answers, 1);
+        assert!(krc.pending.unwrap().answer.is_none());
+        krc.on_datagram(&b, remote, deadline - us, deadline);
+        assert_eq!(krc.pending.unwrap().answer.map(|(rt, _)| rt), Some(deadline - us - sent));
+        krc.on_datagram(&b, remote, deadline - us, deadline);
+        assert_eq!((krc.report.duplicate_answers, krc.report.late_answers), (1, 1));
+        krc.on_datagram(&b, "127.0.0.1:10".parse().unwrap(), deadline - us, deadline);
+        assert_eq!(krc.report.foreign_datagrams, 1);
     }
 }

@@ -60,6 +60,7 @@ impl Runner {
     /// Binds `addr` (e.g. [`DEFAULT_LISTEN`], or port 0 for any free port).
     pub fn bind(addr: SocketAddr, link: Link) -> io::Result<Self> {
         let socket = UdpSocket::bind(addr)?;
+        tandem_rt::enable_arrival_stamps(&socket)?;
         Ok(Self { socket, link, shared: Arc::default() })
     }
 
@@ -84,7 +85,8 @@ impl Runner {
     }
 
     /// Runs until [`RunnerHandle::stop`]: each datagram goes through the link and its answer is
-    /// sent to the datagram's sender; the latency from `recv` returning to `send` returning is
+    /// sent to the datagram's sender; the latency from the datagram's arrival at the socket
+    /// (the kernel's stamp, so a late wake-up of this thread counts) to `send` returning is
     /// recorded. Transient socket errors in the loop (timeouts, interrupts, an ICMP "port
     /// unreachable" surfacing on `recv`) are ignored and failed sends counted; any other socket
     /// error ends the loop and is returned.
@@ -98,11 +100,11 @@ impl Runner {
                 .map_or(POLL, |d| d.saturating_duration_since(now).min(POLL))
                 .max(Duration::from_micros(100));
             self.socket.set_read_timeout(Some(wait))?;
-            match self.socket.recv_from(&mut buf) {
-                Ok((n, from)) => {
-                    let t_in = Instant::now();
-                    if let Ok(answer) = self.link.handle(&buf[..n], t_in, source) {
-                        if self.socket.send_to(answer, from).is_ok() {
+            match tandem_rt::recv_stamped(&self.socket, &mut buf) {
+                Ok(r) => {
+                    let t_in = r.arrived;
+                    if let Ok(answer) = self.link.handle(&buf[..r.len], t_in, source) {
+                        if self.socket.send_to(answer, r.from).is_ok() {
                             self.link.record_latency(t_in.elapsed());
                         } else {
                             self.link.record_send_error();

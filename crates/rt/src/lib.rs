@@ -13,8 +13,8 @@
 //! [`RtError::Unsupported`] or do nothing, as documented on each.
 
 use std::io;
-use std::net::UdpSocket;
-use std::time::Duration;
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
@@ -46,7 +46,9 @@ pub enum RtError {
     #[error("no CPU to pin the thread to")]
     NoCpu,
     /// The kernel refused the CPU set.
-    #[error("pinning the thread to CPU(s) {cpus:?} refused ({source}): is every CPU online and allowed to this process (`taskset -p $$`)?")]
+    #[error(
+        "pinning the thread to CPU(s) {cpus:?} refused ({source}): is every CPU online and allowed to this process (`taskset -p $$`)?"
+    )]
     Pin {
         /// The requested CPUs.
         cpus: Vec<usize>,
@@ -69,7 +71,8 @@ pub fn make_current_thread_realtime(priority: u8) -> Result<(), RtError> {
     {
         let param = libc::sched_param { sched_priority: i32::from(priority) };
         // SAFETY: plain system calls on the calling thread and process with valid arguments.
-        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let rc =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if rc != 0 {
             return Err(RtError::Scheduler { priority, source: io::Error::from_raw_os_error(rc) });
         }
@@ -123,13 +126,17 @@ pub fn pin_current_thread(cpus: &[usize]) -> Result<(), RtError> {
         let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
         for &c in cpus {
             if c >= libc::CPU_SETSIZE as usize {
-                return Err(RtError::Pin { cpus: cpus.to_vec(), source: io::ErrorKind::InvalidInput.into() });
+                return Err(RtError::Pin {
+                    cpus: cpus.to_vec(),
+                    source: io::ErrorKind::InvalidInput.into(),
+                });
             }
             // SAFETY: index checked against CPU_SETSIZE just above.
             unsafe { libc::CPU_SET(c, &mut set) };
         }
         // SAFETY: a valid set of the size passed, for the calling thread.
-        if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
+        if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0
+        {
             return Err(RtError::Pin { cpus: cpus.to_vec(), source: io::Error::last_os_error() });
         }
         Ok(())
@@ -193,10 +200,135 @@ pub fn wait_readable(socket: &UdpSocket, timeout: Duration) -> io::Result<bool> 
     }
 }
 
+/// A datagram received with [`recv_stamped`].
+#[derive(Debug, Clone, Copy)]
+pub struct Received {
+    /// Bytes copied into the buffer.
+    pub len: usize,
+    /// The sender.
+    pub from: SocketAddr,
+    /// When the datagram arrived at the socket (the kernel's stamp; the time of the call where
+    /// the kernel gave none).
+    pub arrived: Instant,
+}
+
+/// Asks the kernel to stamp each datagram's arrival on `socket` (`SO_TIMESTAMPNS`), for
+/// [`recv_stamped`]. Linux only; elsewhere nothing (the stamps are then the receive time).
+pub fn enable_arrival_stamps(socket: &UdpSocket) -> io::Result<()> {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        let on: libc::c_int = 1;
+        // SAFETY: a valid int option of the right size on an open socket.
+        let rc = unsafe {
+            libc::setsockopt(
+                socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_TIMESTAMPNS,
+                (&on as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        };
+        if rc != 0 {
+            return Err(io::Error::last_os_error());
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = socket;
+    Ok(())
+}
+
+/// Receives one datagram like [`UdpSocket::recv_from`] (same blocking, timeout and error
+/// behaviour) with the time it arrived at the socket: how long a datagram waited for its
+/// reader (a late-scheduled thread) is then part of the latency it measures.
+pub fn recv_stamped(socket: &UdpSocket, buf: &mut [u8]) -> io::Result<Received> {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: zeroed sockaddr_storage and msghdr are valid empty values.
+        let mut addr: libc::sockaddr_storage = unsafe { std::mem::zeroed() };
+        let mut iov = libc::iovec { iov_base: buf.as_mut_ptr().cast(), iov_len: buf.len() };
+        // Room for one timespec control message, aligned for cmsghdr.
+        let mut control = [0u64; 8];
+        // SAFETY: as above.
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_name = (&mut addr as *mut libc::sockaddr_storage).cast();
+        msg.msg_namelen = std::mem::size_of::<libc::sockaddr_storage>() as libc::socklen_t;
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        // SAFETY: every pointer in msg points to a live local of the stated size.
+        let n = unsafe { libc::recvmsg(socket.as_raw_fd(), &mut msg, 0) };
+        let now = Instant::now();
+        if n < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        let mut stamp = None;
+        // SAFETY: the CMSG macros walk the control buffer the kernel filled, within
+        // msg_controllen; the payload is read unaligned.
+        unsafe {
+            let mut c = libc::CMSG_FIRSTHDR(&msg);
+            while !c.is_null() {
+                if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                    stamp =
+                        Some(std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<libc::timespec>()));
+                }
+                c = libc::CMSG_NXTHDR(&msg, c);
+            }
+        }
+        let from = socket_address(&addr).ok_or_else(|| {
+            io::Error::new(
+                io::ErrorKind::InvalidData,
+                "datagram from an address of an unknown family",
+            )
+        })?;
+        let arrived = stamp.and_then(|ts| now.checked_sub(age(ts)?)).unwrap_or(now);
+        Ok(Received { len: n as usize, from, arrived })
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let (len, from) = socket.recv_from(buf)?;
+        Ok(Received { len, from, arrived: Instant::now() })
+    }
+}
+
+/// How long ago the wall-clock time `ts` was (`None`: in the future, or more than a second
+/// ago, i.e. the wall clock was stepped in between).
+#[cfg(target_os = "linux")]
+fn age(ts: libc::timespec) -> Option<Duration> {
+    let mut now = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: a valid timespec to fill.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut now) };
+    let ns = |t: libc::timespec| i128::from(t.tv_sec) * 1_000_000_000 + i128::from(t.tv_nsec);
+    let d = ns(now) - ns(ts);
+    (0..=1_000_000_000).contains(&d).then(|| Duration::from_nanos(d as u64))
+}
+
+#[cfg(target_os = "linux")]
+fn socket_address(a: &libc::sockaddr_storage) -> Option<SocketAddr> {
+    use std::net::{Ipv4Addr, Ipv6Addr, SocketAddrV4, SocketAddrV6};
+    match i32::from(a.ss_family) {
+        libc::AF_INET => {
+            // SAFETY: the family says the storage holds a sockaddr_in.
+            let v4 = unsafe { &*(a as *const libc::sockaddr_storage).cast::<libc::sockaddr_in>() };
+            let ip = Ipv4Addr::from(u32::from_be(v4.sin_addr.s_addr));
+            Some(SocketAddr::V4(SocketAddrV4::new(ip, u16::from_be(v4.sin_port))))
+        }
+        libc::AF_INET6 => {
+            // SAFETY: the family says the storage holds a sockaddr_in6.
+            let v6 = unsafe { &*(a as *const libc::sockaddr_storage).cast::<libc::sockaddr_in6>() };
+            let ip = Ipv6Addr::from(v6.sin6_addr.s6_addr);
+            let port = u16::from_be(v6.sin6_port);
+            Some(SocketAddr::V6(SocketAddrV6::new(ip, port, v6.sin6_flowinfo, v6.sin6_scope_id)))
+        }
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::time::Instant;
 
     #[test]
     fn priorities_outside_1_to_99_are_refused() {
@@ -278,5 +410,30 @@ mod tests {
         assert!(wait_readable(&rx, Duration::from_secs(5)).unwrap());
         let mut b = [0u8; 4];
         assert_eq!(rx.recv(&mut b).unwrap(), 1);
+    }
+
+    /// The arrival stamp is when the datagram reached the socket, not when it was read: a
+    /// datagram read 20 ms after it was sent is stamped about 20 ms before the read; the data
+    /// and the sender are those of `recv_from`, v4 and v6; a timeout is `recv_from`'s error.
+    #[test]
+    fn a_stamped_receive_reports_arrival_data_and_sender() {
+        for (rx_addr, tx_addr) in [("127.0.0.1:0", "127.0.0.1:0"), ("[::1]:0", "[::1]:0")] {
+            let Ok(rx) = UdpSocket::bind(rx_addr) else { continue }; // no IPv6 loopback
+            let tx = UdpSocket::bind(tx_addr).unwrap();
+            enable_arrival_stamps(&rx).unwrap();
+            let sent = Instant::now();
+            tx.send_to(b"hello", rx.local_addr().unwrap()).unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+            let mut buf = [0u8; 64];
+            let before_read = Instant::now();
+            let r = recv_stamped(&rx, &mut buf).unwrap();
+            assert_eq!((&buf[..r.len], r.from), (&b"hello"[..], tx.local_addr().unwrap()));
+            assert!(r.arrived >= sent && r.arrived < before_read, "{r:?}");
+            #[cfg(target_os = "linux")]
+            assert!(before_read - r.arrived >= Duration::from_millis(15), "{r:?}");
+            rx.set_read_timeout(Some(Duration::from_millis(5))).unwrap();
+            let e = recv_stamped(&rx, &mut buf).unwrap_err();
+            assert!(matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut), "{e}");
+        }
     }
 }

@@ -114,7 +114,8 @@ impl Placement {
     /// The CPUs the render threads are restricted to (`None`: no restriction).
     fn cpus(self) -> Option<Vec<usize>> {
         let Placement::Background { loop_cpu: Some(c) } = self else { return None };
-        let others: Vec<usize> = tandem_rt::allowed_cpus().into_iter().filter(|&x| x != c).collect();
+        let others: Vec<usize> =
+            tandem_rt::allowed_cpus().into_iter().filter(|&x| x != c).collect();
         (!others.is_empty()).then_some(others)
     }
 
@@ -305,7 +306,8 @@ mod tests {
     #[test]
     fn a_frame_is_the_same_whichever_thread_renders_it_and_in_any_order() {
         let mut farm =
-            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground).unwrap();
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground)
+                .unwrap();
         // Eight frames in flight at once, collected in reverse order; then frame 3 again alone.
         for i in 0..8 {
             farm.launch(job(&farm, i, frame_seed(1, 0, i))).unwrap();
@@ -337,7 +339,8 @@ mod tests {
     #[test]
     fn a_frame_never_launched_is_an_error_not_a_hang() {
         let mut farm =
-            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground).unwrap();
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground)
+                .unwrap();
         assert!(farm.collect(0, 0).is_err());
         farm.launch(job(&farm, 0, 1)).unwrap();
         assert!(farm.collect(0, 1).is_err());
@@ -345,5 +348,59 @@ mod tests {
         let mut bad = job(&farm, 0, 1);
         bad.camera = 3;
         assert!(farm.launch(bad).is_err());
+    }
+
+    /// The render threads' CPUs and scheduling policy, read from /proc.
+    #[cfg(target_os = "linux")]
+    fn render_threads() -> Vec<(Vec<usize>, String)> {
+        let mut found = Vec::new();
+        for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+            let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+            if !comm.starts_with("tandem-render") {
+                continue;
+            }
+            let status = std::fs::read_to_string(task.path().join("status")).unwrap();
+            let list = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:")).unwrap();
+            let mut cpus = Vec::new();
+            for part in list.trim().split(',') {
+                let (a, b) = part.split_once('-').unwrap_or((part, part));
+                cpus.extend(a.parse::<usize>().unwrap()..=b.parse::<usize>().unwrap());
+            }
+            let sched = std::fs::read_to_string(task.path().join("sched")).unwrap_or_default();
+            let policy = sched.lines().find(|l| l.starts_with("policy")).unwrap_or("").to_owned();
+            found.push((cpus, policy));
+        }
+        found
+    }
+
+    /// Behind a loop pinned to a CPU, the render threads run on the others only and at the
+    /// least priority (`SCHED_IDLE` is policy 5), and still render.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn background_render_threads_keep_off_the_loops_cpu() {
+        let cpus = tandem_rt::allowed_cpus();
+        let loop_cpu = cpus[0];
+        let placement = Placement::Background { loop_cpu: Some(loop_cpu) };
+        let mut farm =
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, placement).unwrap();
+        farm.launch(job(&farm, 0, 1)).unwrap();
+        assert!(farm.collect(0, 0).unwrap().image.valid_count() > 1000);
+        // Other tests of this binary may run farms at the same time: look at this farm's
+        // threads only, the ones restricted to fewer CPUs than the process has.
+        let threads = render_threads();
+        let ours: Vec<_> = threads.iter().filter(|(c, _)| c.len() < cpus.len()).collect();
+        if cpus.len() >= 2 {
+            assert!(!ours.is_empty(), "{threads:?}");
+            for (c, policy) in ours {
+                assert!(!c.contains(&loop_cpu), "{c:?}");
+                assert!(policy.ends_with(" 5") || policy.ends_with(":5"), "{policy}");
+            }
+        } else {
+            assert!(ours.is_empty(), "one CPU: nothing to keep off: {threads:?}");
+        }
+        assert_eq!(
+            placement.thread_count(placement.cpus().as_deref()),
+            (cpus.len() - 1).clamp(1, 2)
+        );
     }
 }

@@ -45,7 +45,8 @@ impl CycleThread {
 
     /// How the cycle thread runs, for a start-up line.
     pub fn describe(&self, cpu: Option<usize>) -> String {
-        let policy = self.rt_priority.map_or("time-shared".to_owned(), |p| format!("SCHED_FIFO {p}"));
+        let policy =
+            self.rt_priority.map_or("time-shared".to_owned(), |p| format!("SCHED_FIFO {p}"));
         match cpu {
             Some(c) => format!("{policy}, CPU {c}"),
             None => policy,

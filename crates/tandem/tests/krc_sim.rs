@@ -7,12 +7,16 @@ use common::report_value;
 use std::net::SocketAddr;
 use std::process::Command;
 
+use std::process::Stdio;
+use std::thread::JoinHandle;
+use std::time::Duration;
 use tandem_fri::sources::Sinusoid;
-use tandem_fri::{Link, LinkConfig, Runner};
+use tandem_fri::{Link, LinkConfig, Runner, RunnerHandle};
 
-#[test]
-fn the_binary_is_driven_by_the_link_through_command_mode_and_faults() {
-    // One loopback pair at a time on this machine (the same lock as tandem-fri's loopback tests).
+/// A link in this process, driven by a slow sinusoid: its address, its handle and its thread.
+/// The lock keeps one loopback pair at a time on this machine (the same lock as tandem-fri's
+/// loopback tests); hold it while the link lives.
+fn start_link() -> (std::fs::File, SocketAddr, RunnerHandle, JoinHandle<Sinusoid>) {
     let lock =
         std::fs::File::create(std::env::temp_dir().join("tandem-fri-loopback.lock")).unwrap();
     lock.lock().unwrap();
@@ -25,6 +29,12 @@ fn the_binary_is_driven_by_the_link_through_command_mode_and_faults() {
         runner.run(&mut source).unwrap();
         source
     });
+    (lock, remote, handle, link)
+}
+
+#[test]
+fn the_binary_is_driven_by_the_link_through_command_mode_and_faults() {
+    let (_lock, remote, handle, link) = start_link();
     let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
         .args(["krc-sim", "--remote", &remote.to_string(), "--cycle-ms", "5"])
         .args(["--cycles", "400", "--quiet"])
@@ -59,5 +69,74 @@ fn bad_arguments_are_refused() {
         let out = Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).output().unwrap();
         assert!(!out.status.success(), "{args:?}");
         assert!(!out.stderr.is_empty(), "{args:?}: says why");
+    }
+}
+
+/// The simulator held off the CPU for 100 ms (SIGSTOP, as a machine that stops its thread):
+/// it reports its own lateness (a late wake-up, the schedule re-based) and does not charge it
+/// to the remote. Charged, the 20 cycles it slept through would have been run back to back
+/// with no time to answer, about 20 late answers.
+#[test]
+fn a_stalled_simulator_reports_its_own_lateness_and_does_not_blame_the_remote() {
+    let (_lock, remote, handle, link) = start_link();
+    let krc = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["krc-sim", "--remote", &remote.to_string(), "--cycle-ms", "5"])
+        .args(["--cycles", "600", "--quiet"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = krc.id() as libc::pid_t;
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: signals to the child this test started.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(100));
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let out = krc.wait_with_output().unwrap();
+    handle.stop();
+    link.join().unwrap();
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success());
+    eprintln!("{stdout}");
+    let n = |k: &str| report_value(&stdout, k).parse::<u64>().unwrap();
+    assert_eq!(n("cycles"), 600);
+    assert!(n("late_wakes") >= 1 && n("wake_late_max_us") >= 90_000, "{stdout}");
+    assert!(n("late_answers") < 10, "{stdout}");
+}
+
+/// `--rt-priority` and `--cpu`: out-of-range values, a CPU that does not exist and the options
+/// where there is no link thread are refused with the reason; an unprivileged process asking
+/// for SCHED_FIFO is told what it lacks; a privileged one gets it and runs.
+#[test]
+fn real_time_options_are_checked() {
+    let tandem = || Command::new(env!("CARGO_BIN_EXE_tandem"));
+    let krc = ["krc-sim", "--remote", "127.0.0.1:9", "--cycles", "20", "--quiet"];
+    let fails = |out: std::process::Output, why: &str| {
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!out.status.success() && stderr.contains(why), "{why}: {stderr}");
+    };
+    fails(tandem().args(krc).args(["--rt-priority", "0"]).output().unwrap(), "1..=99");
+    fails(tandem().args(krc).args(["--rt-priority", "100"]).output().unwrap(), "1..=99");
+    fails(tandem().args(krc).args(["--cpu", "100000"]).output().unwrap(), "--cpu");
+    fails(tandem().args(["run", "--rt-priority", "10"]).output().unwrap(), "need --fri-listen");
+    fails(tandem().args(["serve", "--cpu", "0"]).output().unwrap(), "need --fri-listen");
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        let out = tandem().args(krc).args(["--rt-priority", "50"]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(report_value(&String::from_utf8(out.stdout).unwrap(), "cycles"), "20");
+        // The same as an unprivileged user (no capabilities, rtprio limit 0).
+        let out = Command::new("setpriv")
+            .args(["--reuid=65534", "--regid=65534", "--clear-groups", "--inh-caps=-all"])
+            .arg(env!("CARGO_BIN_EXE_tandem"))
+            .args(krc)
+            .args(["--rt-priority", "50"])
+            .output()
+            .expect("setpriv (util-linux)");
+        fails(out, "CAP_SYS_NICE");
+    } else {
+        let out = tandem().args(krc).args(["--rt-priority", "50"]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() || stderr.contains("CAP_SYS_NICE"), "{stderr}");
     }
 }

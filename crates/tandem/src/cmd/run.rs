@@ -71,7 +71,9 @@ fn progress(fraction: f64) {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
     if args.fri_listen.is_none() && args.cycle_thread.requested() {
-        anyhow::bail!("--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen");
+        anyhow::bail!(
+            "--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen"
+        );
     }
     let loop_cpu = args.fri_listen.and(args.cycle_thread.cpu(true));
     let options = RunOptions {

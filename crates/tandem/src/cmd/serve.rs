@@ -53,7 +53,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::resolve(&args.scenario)?;
     if args.fri_listen.is_none() && args.cycle_thread.requested() {
-        anyhow::bail!("--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen");
+        anyhow::bail!(
+            "--rt-priority and --cpu schedule the FRI link's thread: they need --fri-listen"
+        );
     }
     let session: Box<dyn tandem_web::Session> = if let Some(listen) = args.fri_listen {
         Box::new(FriSession::start(&scenario, listen, &args.cycle_thread)?)
