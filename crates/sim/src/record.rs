@@ -246,6 +246,16 @@ impl Record {
         &self.gt[k * m..(k + 1) * m]
     }
 
+    /// Room for `steps` cycles in all (after a change of period), so that the tables do not
+    /// grow in the loop.
+    pub fn reserve_steps(&mut self, steps: usize) {
+        self.rows.reserve(steps.saturating_sub(self.rows.len()));
+        let m = self.gt_names.len();
+        if self.gt.len() < steps * m {
+            self.gt.resize(steps * m, f64::INFINITY);
+        }
+    }
+
     /// Mutable ground-truth values of cycle `k` (the table grows to hold it).
     pub fn gt_row_mut(&mut self, k: usize) -> &mut [f64] {
         let m = self.gt_names.len();

@@ -228,6 +228,9 @@ impl Simulation {
         self.robot = SimRobot::new(&self.world.model, &q0, period)?;
         self.steps = (self.steps as f64 * old / period).round() as usize;
         self.record.period = period;
+        if !self.options.live {
+            self.record.reserve_steps(self.steps);
+        }
         Ok(())
     }
 
