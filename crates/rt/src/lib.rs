@@ -415,22 +415,32 @@ mod tests {
     /// The arrival stamp is when the datagram reached the socket, not when it was read: a
     /// datagram read 20 ms after it was sent is stamped about 20 ms before the read; the data
     /// and the sender are those of `recv_from`, v4 and v6; a timeout is `recv_from`'s error.
+    /// The kernel turns arrival stamping on a moment after the first socket asks for it (a
+    /// deferred switch); until then a datagram is stamped when it is read, which the test
+    /// waits out.
     #[test]
     fn a_stamped_receive_reports_arrival_data_and_sender() {
         for (rx_addr, tx_addr) in [("127.0.0.1:0", "127.0.0.1:0"), ("[::1]:0", "[::1]:0")] {
             let Ok(rx) = UdpSocket::bind(rx_addr) else { continue }; // no IPv6 loopback
             let tx = UdpSocket::bind(tx_addr).unwrap();
             enable_arrival_stamps(&rx).unwrap();
-            let sent = Instant::now();
-            tx.send_to(b"hello", rx.local_addr().unwrap()).unwrap();
-            std::thread::sleep(Duration::from_millis(20));
             let mut buf = [0u8; 64];
-            let before_read = Instant::now();
-            let r = recv_stamped(&rx, &mut buf).unwrap();
-            assert_eq!((&buf[..r.len], r.from), (&b"hello"[..], tx.local_addr().unwrap()));
-            assert!(r.arrived >= sent && r.arrived < before_read, "{r:?}");
+            let mut stamped_at_arrival = false;
+            for _ in 0..50 {
+                let sent = Instant::now();
+                tx.send_to(b"hello", rx.local_addr().unwrap()).unwrap();
+                std::thread::sleep(Duration::from_millis(20));
+                let before_read = Instant::now();
+                let r = recv_stamped(&rx, &mut buf).unwrap();
+                assert_eq!((&buf[..r.len], r.from), (&b"hello"[..], tx.local_addr().unwrap()));
+                assert!(r.arrived >= sent && r.arrived <= Instant::now(), "{r:?}");
+                if before_read.saturating_duration_since(r.arrived) >= Duration::from_millis(15) {
+                    stamped_at_arrival = true;
+                    break;
+                }
+            }
             #[cfg(target_os = "linux")]
-            assert!(before_read - r.arrived >= Duration::from_millis(15), "{r:?}");
+            assert!(stamped_at_arrival, "never stamped at arrival");
             rx.set_read_timeout(Some(Duration::from_millis(5))).unwrap();
             let e = recv_stamped(&rx, &mut buf).unwrap_err();
             assert!(matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut), "{e}");

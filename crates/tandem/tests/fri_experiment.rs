@@ -16,6 +16,8 @@ struct Outcome {
     link: serde_json::Value,
     summary: serde_json::Value,
     krc: String,
+    /// What the run said on stderr.
+    said: String,
 }
 
 /// Serialises the tests that use loopback UDP with real-time expectations (held while it lives).
@@ -60,13 +62,14 @@ fn start_linked_run(
     (run, stderr, said)
 }
 
-fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
+fn experiment_through_fri(cycle_ms: u32, duration_s: f64, extra: &[&str]) -> Outcome {
     let _lock = loopback_lock();
     let listen = free_address();
     let out = std::env::temp_dir()
         .join(format!("tandem-fri-experiment-{cycle_ms}ms-{}", std::process::id()));
     let duration = duration_s.to_string();
-    let (mut run, mut stderr, said) = start_linked_run(&listen, &out, &["--duration", &duration]);
+    let args = [&["--duration", &duration][..], extra].concat();
+    let (mut run, mut stderr, said) = start_linked_run(&listen, &out, &args);
     let rest = std::thread::spawn(move || {
         let mut s = String::new();
         std::io::Read::read_to_string(&mut stderr, &mut s).map(|_| s).unwrap_or_default()
@@ -84,7 +87,8 @@ fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
     // SAFETY: a signal to the child this test started.
     unsafe { libc::kill(krc.id() as libc::pid_t, libc::SIGTERM) };
     let krc = krc.wait_with_output().unwrap();
-    assert!(status.success(), "{said}{}", rest.join().unwrap());
+    let said = said + &rest.join().unwrap();
+    assert!(status.success(), "{said}");
     assert!(krc.status.success(), "{}", String::from_utf8_lossy(&krc.stderr));
     let read = |name: &str| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(out.join(name)).unwrap()).unwrap()
@@ -93,6 +97,7 @@ fn experiment_through_fri(cycle_ms: u32, duration_s: f64) -> Outcome {
         link: read("link.json"),
         summary: read("summary.json"),
         krc: String::from_utf8(krc.stdout).unwrap(),
+        said,
     };
     let _ = std::fs::remove_dir_all(&out);
     eprintln!("{}\n{}", outcome.link, outcome.krc);
@@ -137,13 +142,17 @@ fn check(o: &Outcome, cycle_ms: u32, duration_s: f64) {
 
 #[test]
 fn experiment_1_drives_the_simulated_krc_at_5_ms() {
-    let o = experiment_through_fri(5, 12.0);
+    // The link thread on the last allowed CPU, asked for by --cpu (the render threads then
+    // keep off it).
+    let cpu = tandem_rt::allowed_cpus().last().copied().unwrap_or(0).to_string();
+    let o = experiment_through_fri(5, 12.0, &["--cpu", &cpu]);
     check(&o, 5, 12.0);
+    assert!(o.said.contains(&format!("link thread time-shared, CPU {cpu}")), "{}", o.said);
 }
 
 #[test]
 fn experiment_1_drives_the_simulated_krc_at_1_ms() {
-    let o = experiment_through_fri(1, 4.0);
+    let o = experiment_through_fri(1, 4.0, &[]);
     check(&o, 1, 4.0);
 }
 
