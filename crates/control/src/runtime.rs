@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use tandem_depth::DepthImage;
 use tandem_model::MAX_DOF;
+use tandem_rt::Scheduling;
 
 use crate::handover::{Reader, Writer, handover};
 use crate::{Controller, DepthInput, Diagnostics, HeadSample, Mode, StepInput, StepOutput};
@@ -89,11 +90,24 @@ pub const RATE_RANGE: (f64, f64) = (100.0, 1000.0);
 impl Runtime {
     /// Starts `controller` at its parameters' period (1–10 ms) against `robot`. `cameras` is the
     /// number of depth frames the perception thread will publish, with `width × height` each.
+    /// The loop thread is time-shared, on any CPU.
     pub fn start<R: RobotPort + 'static>(
+        controller: Controller,
+        robot: R,
+        cameras: usize,
+        size: (u32, u32),
+    ) -> Result<(Runtime, RuntimeIo), String> {
+        Self::start_scheduled(controller, robot, cameras, size, Scheduling::default())
+    }
+
+    /// [`Self::start`] with the loop thread scheduled as `scheduling` says (`SCHED_FIFO`, a
+    /// CPU); an error when the system refuses it, before any cycle.
+    pub fn start_scheduled<R: RobotPort + 'static>(
         mut controller: Controller,
         mut robot: R,
         cameras: usize,
         (width, height): (u32, u32),
+        scheduling: Scheduling,
     ) -> Result<(Runtime, RuntimeIo), String> {
         let period = controller.params().period;
         let rate = 1.0 / period;
@@ -119,9 +133,17 @@ impl Runtime {
         let start = Instant::now();
         let (stop_loop, stats_loop) = (stop.clone(), stats.clone());
         let n = controller.model().dof();
+        let (scheduled_tx, scheduled) = std::sync::mpsc::sync_channel(1);
         let thread = std::thread::Builder::new()
             .name("tandem-control".into())
             .spawn(move || {
+                tandem_rt::precise_timers();
+                let applied = scheduling.apply_to_current_thread();
+                let refused = applied.is_err();
+                let _ = scheduled_tx.send(applied);
+                if refused {
+                    return controller;
+                }
                 let mut q = [0.0; MAX_DOF];
                 let mut qd = [0.0; MAX_DOF];
                 let mut applied_seq = 0;
@@ -186,6 +208,14 @@ impl Runtime {
                 controller
             })
             .map_err(|e| e.to_string())?;
+        match scheduled.recv() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                return Err(format!("control thread ({}): {e}", scheduling.describe()));
+            }
+            Err(_) => return Err("the control thread ended before its first cycle".into()),
+        }
         Ok((
             Runtime { stop, thread: Some(thread), stats, start },
             RuntimeIo { head: head_w, depth: depth_w, command: command_w, diagnostics: diag_r },

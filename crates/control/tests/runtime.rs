@@ -117,3 +117,43 @@ fn rejects_rates_outside_the_range_and_too_many_cameras() {
     .unwrap();
     assert!(Runtime::start(ctl, robot(), 9, (640, 480)).is_err());
 }
+
+/// The loop thread scheduled on request: pinned to the CPU asked for (read back from /proc
+/// while it runs); a CPU that does not exist refuses to start, before any cycle, saying why.
+#[cfg(target_os = "linux")]
+#[test]
+fn the_loop_thread_runs_where_it_is_asked_or_does_not_start() {
+    use tandem_rt::Scheduling;
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let robot = || IdealRobot { q: vec![0.0; 7], qd: vec![0.0; 7] };
+    let controller = || {
+        Controller::new(
+            model.clone(),
+            ControllerParams::default(),
+            tandem_control::Perception::Disabled,
+        )
+        .unwrap()
+    };
+    let cpu = *tandem_rt::allowed_cpus().last().unwrap();
+    let on_cpu = Scheduling { rt_priority: None, cpu: Some(cpu) };
+    let (rt, _io) = Runtime::start_scheduled(controller(), robot(), 0, (1, 1), on_cpu).unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let mut lists = Vec::new();
+    for task in std::fs::read_dir("/proc/self/task").unwrap().flatten() {
+        if std::fs::read_to_string(task.path().join("comm")).unwrap_or_default().trim()
+            == "tandem-control"
+        {
+            let status = std::fs::read_to_string(task.path().join("status")).unwrap();
+            let list = status.lines().find_map(|l| l.strip_prefix("Cpus_allowed_list:"));
+            lists.push(list.unwrap().trim().to_owned());
+        }
+    }
+    let cycles = rt.stats.cycles.load(std::sync::atomic::Ordering::Relaxed);
+    rt.stop();
+    assert!(cycles > 0);
+    // Other tests of this binary may run loops of their own, unpinned.
+    assert!(lists.contains(&cpu.to_string()), "{lists:?}");
+    let nowhere = Scheduling { rt_priority: None, cpu: Some(100_000) };
+    let e = Runtime::start_scheduled(controller(), robot(), 0, (1, 1), nowhere).err().unwrap();
+    assert!(e.contains("CPU 100000") && e.contains("pinning"), "{e}");
+}

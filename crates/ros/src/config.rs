@@ -212,6 +212,24 @@ impl Default for PublishConfig {
     }
 }
 
+/// The `[control_thread]` table: how the 5 ms control loop's thread is scheduled
+/// (docs/fri.md "Real-time scheduling").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlThread {
+    /// `SCHED_FIFO` priority 1–99 (with the memory locked); time-shared when absent.
+    pub rt_priority: Option<u8>,
+    /// Pin the thread to this CPU; any when absent.
+    pub cpu: Option<usize>,
+}
+
+impl ControlThread {
+    /// As the scheduling of the runtime's thread.
+    pub fn scheduling(&self) -> tandem_rt::Scheduling {
+        tandem_rt::Scheduling { rt_priority: self.rt_priority, cpu: self.cpu }
+    }
+}
+
 /// One `[[camera]]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -263,6 +281,8 @@ pub struct RosConfig {
     pub publish: PublishConfig,
     /// `[depth]`.
     pub depth: DepthConfig,
+    /// `[control_thread]`.
+    pub control_thread: ControlThread,
     /// `[[camera]]`: none means depth perception is disabled.
     pub camera: Vec<CameraConfig>,
     /// Directory relative paths are resolved against (the file's own).
@@ -318,6 +338,11 @@ impl RosConfig {
         let t = self.publish.trajectory_time_from_start;
         if !(t.is_finite() && t >= 0.0) {
             return bad(format!("publish.trajectory_time_from_start = {t} must be ≥ 0"));
+        }
+        if let Some(p) = self.control_thread.rt_priority
+            && !tandem_rt::PRIORITIES.contains(&p)
+        {
+            return bad(format!("control_thread.rt_priority {p} outside 1–99"));
         }
         if !(1..=1000).contains(&self.qos.depth) {
             return bad(format!("qos.depth {} outside 1–1000", self.qos.depth));
@@ -381,6 +406,11 @@ mod tests {
         assert_eq!(c.resolve(&c.camera[0].file), PathBuf::from("/etc/tandem/cam.toml"));
         let all = RosConfig::from_toml_str("[node]\nnetwork = \"all\"", Path::new(".")).unwrap();
         assert_eq!(all.node.network.only_addresses(), None);
+        let rt = "[control_thread]\nrt_priority = 50\ncpu = 1";
+        let c = RosConfig::from_toml_str(rt, Path::new(".")).unwrap();
+        let want = tandem_rt::Scheduling { rt_priority: Some(50), cpu: Some(1) };
+        assert_eq!(c.control_thread.scheduling(), want);
+        assert_eq!(RosConfig::default().control_thread.scheduling(), Default::default());
     }
 
     #[test]
@@ -395,6 +425,10 @@ mod tests {
             "[node]\nnetwork = \"wifi\"",
             "[robot]\nmodle = \"lwr4\"",
             "[[camera]]\nfile = \"c.toml\"\nimage_topic = \"\"",
+            "[control_thread]\nrt_priority = 0",
+            "[control_thread]\nrt_priority = 100",
+            "[control_thread]\ncpu = -1",
+            "[control_thread]\npriority = 50",
         ] {
             assert!(RosConfig::from_toml_str(text, Path::new(".")).is_err(), "{text}");
         }

@@ -391,8 +391,10 @@ impl RosNode {
         };
         let size =
             cameras.first().map_or((1, 1), |c| (c.intrinsics().width, c.intrinsics().height));
+        let scheduling = config.control_thread.scheduling();
         let (runtime, io) =
-            Runtime::start(controller, robot, cameras.len(), size).map_err(setup)?;
+            Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)
+                .map_err(setup)?;
         let RuntimeIo { head, depth: depth_w, command: command_w, diagnostics } = io;
         let shared = Arc::new(Shared {
             stop: Arc::new(AtomicBool::new(false)),

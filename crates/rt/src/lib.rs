@@ -86,6 +86,39 @@ pub fn make_current_thread_realtime(priority: u8) -> Result<(), RtError> {
     Err(RtError::Unsupported)
 }
 
+/// How a cycle thread is scheduled: `SCHED_FIFO` at `rt_priority` (time-shared when `None`)
+/// and pinned to `cpu` (any allowed CPU when `None`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Scheduling {
+    /// The `SCHED_FIFO` priority, 1–99 ([`make_current_thread_realtime`]).
+    pub rt_priority: Option<u8>,
+    /// The CPU ([`pin_current_thread`]).
+    pub cpu: Option<usize>,
+}
+
+impl Scheduling {
+    /// Applies it to the calling thread: pinning first, then the priority.
+    pub fn apply_to_current_thread(&self) -> Result<(), RtError> {
+        if let Some(c) = self.cpu {
+            pin_current_thread(&[c])?;
+        }
+        if let Some(p) = self.rt_priority {
+            make_current_thread_realtime(p)?;
+        }
+        Ok(())
+    }
+
+    /// E.g. "SCHED_FIFO 50, CPU 0" or "time-shared", for a start-up line.
+    pub fn describe(&self) -> String {
+        let policy =
+            self.rt_priority.map_or("time-shared".to_owned(), |p| format!("SCHED_FIFO {p}"));
+        match self.cpu {
+            Some(c) => format!("{policy}, CPU {c}"),
+            None => policy,
+        }
+    }
+}
+
 /// The calling thread's scheduling policy and priority, e.g. `(libc::SCHED_FIFO, 50)`.
 #[cfg(target_os = "linux")]
 pub fn current_thread_policy() -> (i32, i32) {

@@ -32,24 +32,18 @@ impl CycleThread {
         self.rt_priority.is_some() || self.cpu.is_some()
     }
 
+    /// The scheduling of the cycle thread, pinned to `cpu` (from [`Self::cpu`]).
+    pub fn scheduling(&self, cpu: Option<usize>) -> tandem_rt::Scheduling {
+        tandem_rt::Scheduling { rt_priority: self.rt_priority, cpu }
+    }
+
     /// Applies the options to the calling thread, pinned to `cpu` (from [`Self::cpu`]).
     pub fn apply(&self, cpu: Option<usize>) -> anyhow::Result<()> {
-        if let Some(c) = cpu {
-            tandem_rt::pin_current_thread(&[c]).context("--cpu")?;
-        }
-        if let Some(p) = self.rt_priority {
-            tandem_rt::make_current_thread_realtime(p).context("--rt-priority")?;
-        }
-        Ok(())
+        self.scheduling(cpu).apply_to_current_thread().context("--rt-priority / --cpu")
     }
 
     /// How the cycle thread runs, for a start-up line.
     pub fn describe(&self, cpu: Option<usize>) -> String {
-        let policy =
-            self.rt_priority.map_or("time-shared".to_owned(), |p| format!("SCHED_FIFO {p}"));
-        match cpu {
-            Some(c) => format!("{policy}, CPU {c}"),
-            None => policy,
-        }
+        self.scheduling(cpu).describe()
     }
 }

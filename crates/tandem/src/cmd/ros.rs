@@ -17,14 +17,21 @@ pub struct Args {
     /// Stop after this many seconds (0: run until killed).
     #[arg(long, default_value_t = 0.0)]
     duration: f64,
+    /// The control loop's thread (overrides `[control_thread]` of the configuration).
+    #[command(flatten)]
+    cycle_thread: crate::cycle_thread::CycleThread,
 }
 
 /// Runs the node; prints the run's figures at the end.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = match &args.config {
+    let mut config = match &args.config {
         Some(p) => RosConfig::from_file(p).with_context(|| format!("loading {}", p.display()))?,
         None => RosConfig::default(),
     };
+    let t = &mut config.control_thread;
+    t.rt_priority = args.cycle_thread.rt_priority.or(t.rt_priority);
+    t.cpu = args.cycle_thread.cpu.or(t.cpu);
+    eprintln!("tandem ros: control thread {}", config.control_thread.scheduling().describe());
     let node = RosNode::start(&config, Vec::new())?;
     let until =
         (args.duration > 0.0).then(|| Instant::now() + Duration::from_secs_f64(args.duration));
