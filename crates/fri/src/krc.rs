@@ -356,6 +356,9 @@ pub struct KrcReport {
     pub wake_late: LatencyHistogram,
     /// Cycles that started more than a tenth of the cycle late (each re-based the schedule).
     pub late_wakes: u64,
+    /// Of those, the ones that started more than a whole cycle late: a remote on this machine
+    /// held as long would have missed its answer.
+    pub wakes_a_cycle_late: u64,
     /// Per-cycle trace (empty unless `record_trace`).
     pub trace: Vec<TraceRow>,
 }
@@ -387,6 +390,7 @@ impl fmt::Display for KrcReport {
         writeln!(f, "round_trip_max_us: {}", rt.max().as_micros())?;
         let w = &self.wake_late;
         writeln!(f, "late_wakes: {}", self.late_wakes)?;
+        writeln!(f, "wakes_a_cycle_late: {}", self.wakes_a_cycle_late)?;
         writeln!(f, "wake_late_median_us: {}", us(w.quantile(0.5)))?;
         writeln!(f, "wake_late_p99_us: {}", us(w.quantile(0.99)))?;
         write!(f, "wake_late_max_us: {}", w.max().as_micros())
@@ -472,6 +476,7 @@ impl KrcSim {
             self.report.wake_late.record(late);
             if late > t / 10 {
                 self.report.late_wakes += 1;
+                self.report.wakes_a_cycle_late += u64::from(late > t);
                 deadline = Instant::now();
             }
             self.cycle(k)?;

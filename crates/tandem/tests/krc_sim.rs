@@ -100,7 +100,8 @@ fn a_stalled_simulator_reports_its_own_lateness_and_does_not_blame_the_remote() 
     eprintln!("{stdout}");
     let n = |k: &str| report_value(&stdout, k).parse::<u64>().unwrap();
     assert_eq!(n("cycles"), 600);
-    assert!(n("late_wakes") >= 1 && n("wake_late_max_us") >= 90_000, "{stdout}");
+    assert!(n("wakes_a_cycle_late") >= 1 && n("late_wakes") >= n("wakes_a_cycle_late"));
+    assert!(n("wake_late_max_us") >= 90_000, "{stdout}");
     assert!(n("late_answers") < 10, "{stdout}");
 }
 
