@@ -15,8 +15,17 @@ fn the_controller_drives_the_simulated_krc_through_command_mode() {
     // A free loopback port for the link.
     let port = UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let listen = format!("127.0.0.1:{port}");
+    // The link thread pinned to a CPU, and under SCHED_FIFO where this process may grant it.
+    let cpu = tandem_rt::allowed_cpus().first().copied().unwrap_or(0).to_string();
+    // SAFETY: geteuid has no preconditions.
+    let (scheduling, expected) = if unsafe { libc::geteuid() } == 0 {
+        (vec!["--cpu", &cpu, "--rt-priority", "10"], format!("SCHED_FIFO 10, CPU {cpu}"))
+    } else {
+        (vec!["--cpu", &cpu], format!("time-shared, CPU {cpu}"))
+    };
     let fri = Command::new(env!("CARGO_BIN_EXE_tandem"))
         .args(["fri", "--listen", &listen, "--duration", "4", "--stale-cycles", "20"])
+        .args(&scheduling)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -30,7 +39,9 @@ fn the_controller_drives_the_simulated_krc_through_command_mode() {
     let krc_out = String::from_utf8(krc.stdout).unwrap();
     let fri_out = String::from_utf8(fri.stdout).unwrap();
     assert!(krc.status.success(), "{}", String::from_utf8_lossy(&krc.stderr));
-    assert!(fri.status.success(), "{}", String::from_utf8_lossy(&fri.stderr));
+    let fri_err = String::from_utf8_lossy(&fri.stderr);
+    assert!(fri.status.success(), "{fri_err}");
+    assert!(fri_err.contains(&format!("link thread {expected}")), "{fri_err}");
     eprintln!("{krc_out}\n{fri_out}");
     let n = |out: &str, k: &str| report_value(out, k).parse::<u64>().unwrap();
     assert!(n(&krc_out, "cmd_cycles") > 100, "command mode was entered and kept");
