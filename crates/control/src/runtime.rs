@@ -87,6 +87,111 @@ pub const MAX_CAMERAS: usize = 8;
 /// Rates the runtime accepts (Hz).
 pub const RATE_RANGE: (f64, f64) = (100.0, 1000.0);
 
+/// The control loop's ends of the hand-overs, whatever paces the loop (the runtime's timer, or
+/// the robot's own cycle, e.g. an FRI link stepping once per measurement packet): each cycle
+/// applies a new operator command, steps the controller with the latest head sample and depth
+/// frames, and publishes the diagnostics. No allocation, no lock.
+pub struct LoopEnds {
+    head: Reader<Option<HeadSample>>,
+    depth: Reader<DepthFrames>,
+    command: Reader<OperatorCommand>,
+    diagnostics: Writer<Diagnostics>,
+    applied_seq: u64,
+    start: Instant,
+    /// Live figures of the loop (a cycle's step time against the controller's period).
+    pub stats: Arc<RuntimeStats>,
+}
+
+/// The hand-overs of a control loop around `controller`: the loop's ends and the other threads'
+/// ([`RuntimeIo`]). `cameras` depth frames of `width × height` each; the clock starts now.
+pub fn hand_overs(
+    controller: &Controller,
+    cameras: usize,
+    (width, height): (u32, u32),
+) -> Result<(LoopEnds, RuntimeIo), String> {
+    if cameras > MAX_CAMERAS {
+        return Err(format!("{cameras} cameras; at most {MAX_CAMERAS}"));
+    }
+    let blank = DepthImage::new(width, height).map_err(|e| e.to_string())?;
+    let (head_w, head_r) = handover(None);
+    let (depth_w, depth_r) =
+        handover(DepthFrames { frames: vec![blank; cameras], stamp: f64::NAN });
+    let initial = OperatorCommand {
+        seq: 0,
+        mode: controller.requested_mode(),
+        theta_d_deg: controller.params().theta_d_deg,
+    };
+    let (command_w, command_r) = handover(initial);
+    let (diag_w, diag_r) = handover(*controller.diagnostics());
+    let ends = LoopEnds {
+        head: head_r,
+        depth: depth_r,
+        command: command_r,
+        diagnostics: diag_w,
+        applied_seq: 0,
+        start: Instant::now(),
+        stats: Arc::new(RuntimeStats::default()),
+    };
+    Ok((ends, RuntimeIo { head: head_w, depth: depth_w, command: command_w, diagnostics: diag_r }))
+}
+
+impl LoopEnds {
+    /// Seconds since the hand-overs were made: the clock of every time stamp they carry.
+    pub fn now(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// One cycle at the robot state `q`, `qd` (`None`: no state this cycle, skipped): the
+    /// step's command, or `None` when it failed (counted as skipped). Counts the cycle and its
+    /// step time; what a deadline miss is depends on what paces the loop (the caller counts).
+    pub fn cycle(
+        &mut self,
+        controller: &mut Controller,
+        state: Option<(&[f64], &[f64])>,
+    ) -> Option<StepOutput> {
+        let began = Instant::now();
+        let t = (began - self.start).as_secs_f64();
+        let (cmd, fresh) = self.command.latest();
+        if fresh && cmd.seq != self.applied_seq {
+            self.applied_seq = cmd.seq;
+            controller.set_mode(cmd.mode, t);
+            if controller.params().theta_d_deg != cmd.theta_d_deg {
+                // Rejected values keep the current angle (validated in the UI too).
+                let _ = controller.set_theta_d(cmd.theta_d_deg);
+            }
+        }
+        let head = *self.head.latest().0;
+        let depth = self.depth.latest().0;
+        let mut refs: [&DepthImage; MAX_CAMERAS] = [&*EMPTY_FRAME; MAX_CAMERAS];
+        let cams = depth.frames.len().min(MAX_CAMERAS);
+        for (slot, frame) in refs.iter_mut().zip(&depth.frames) {
+            *slot = frame;
+        }
+        let depth_input = depth
+            .stamp
+            .is_finite()
+            .then_some(DepthInput { frames: &refs[..cams], stamp: depth.stamp });
+        let out = state.and_then(|(q, qd)| {
+            controller
+                .step(&StepInput { t, q, qd, head: head.as_ref(), depth: depth_input })
+                .ok()
+                .copied()
+        });
+        match out {
+            Some(_) => self.diagnostics.publish(*controller.diagnostics()),
+            None => {
+                self.stats.skipped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        let ns = began.elapsed().as_nanos() as u64;
+        let s = &self.stats;
+        s.cycles.fetch_add(1, Ordering::Relaxed);
+        s.total_step_ns.fetch_add(ns, Ordering::Relaxed);
+        s.max_step_ns.fetch_max(ns, Ordering::Relaxed);
+        out
+    }
+}
+
 impl Runtime {
     /// Starts `controller` at its parameters' period (1–10 ms) against `robot`. `cameras` is the
     /// number of depth frames the perception thread will publish, with `width × height` each.
@@ -106,7 +211,7 @@ impl Runtime {
         mut controller: Controller,
         mut robot: R,
         cameras: usize,
-        (width, height): (u32, u32),
+        size: (u32, u32),
         scheduling: Scheduling,
     ) -> Result<(Runtime, RuntimeIo), String> {
         let period = controller.params().period;
@@ -114,24 +219,10 @@ impl Runtime {
         if !(RATE_RANGE.0..=RATE_RANGE.1).contains(&rate) {
             return Err(format!("control rate {rate} Hz outside {RATE_RANGE:?}"));
         }
-        if cameras > MAX_CAMERAS {
-            return Err(format!("{cameras} cameras; at most {MAX_CAMERAS}"));
-        }
-        let blank = DepthImage::new(width, height).map_err(|e| e.to_string())?;
-        let (head_w, mut head_r) = handover(None);
-        let (depth_w, mut depth_r) =
-            handover(DepthFrames { frames: vec![blank; cameras], stamp: f64::NAN });
-        let initial = OperatorCommand {
-            seq: 0,
-            mode: controller.requested_mode(),
-            theta_d_deg: controller.params().theta_d_deg,
-        };
-        let (command_w, mut command_r) = handover(initial);
-        let (mut diag_w, diag_r) = handover(*controller.diagnostics());
+        let (mut ends, io) = hand_overs(&controller, cameras, size)?;
         let stop = Arc::new(AtomicBool::new(false));
-        let stats = Arc::new(RuntimeStats::default());
-        let start = Instant::now();
-        let (stop_loop, stats_loop) = (stop.clone(), stats.clone());
+        let (stop_loop, stats, stats_loop) = (stop.clone(), ends.stats.clone(), ends.stats.clone());
+        let start = ends.start;
         let n = controller.model().dof();
         let (scheduled_tx, scheduled) = std::sync::mpsc::sync_channel(1);
         let thread = std::thread::Builder::new()
@@ -146,56 +237,16 @@ impl Runtime {
                 }
                 let mut q = [0.0; MAX_DOF];
                 let mut qd = [0.0; MAX_DOF];
-                let mut applied_seq = 0;
                 let step = Duration::from_secs_f64(period);
                 let mut deadline = Instant::now() + step;
                 while !stop_loop.load(Ordering::Relaxed) {
-                    let began = Instant::now();
-                    let t = (began - start).as_secs_f64();
-                    let (cmd, fresh) = command_r.latest();
-                    if fresh && cmd.seq != applied_seq {
-                        applied_seq = cmd.seq;
-                        controller.set_mode(cmd.mode, t);
-                        if controller.params().theta_d_deg != cmd.theta_d_deg {
-                            // Rejected values keep the current angle (validated in the UI too).
-                            let _ = controller.set_theta_d(cmd.theta_d_deg);
-                        }
-                    }
-                    let head = *head_r.latest().0;
-                    let depth = depth_r.latest().0;
-                    let mut refs: [&DepthImage; MAX_CAMERAS] = [&*EMPTY_FRAME; MAX_CAMERAS];
-                    let cams = depth.frames.len().min(MAX_CAMERAS);
-                    for (slot, frame) in refs.iter_mut().zip(&depth.frames) {
-                        *slot = frame;
-                    }
-                    let depth_input = depth
-                        .stamp
-                        .is_finite()
-                        .then_some(DepthInput { frames: &refs[..cams], stamp: depth.stamp });
-                    if robot.read_state(t, &mut q[..n], &mut qd[..n]) {
-                        match controller.step(&StepInput {
-                            t,
-                            q: &q[..n],
-                            qd: &qd[..n],
-                            head: head.as_ref(),
-                            depth: depth_input,
-                        }) {
-                            Ok(out) => {
-                                robot.send_command(t, out);
-                                diag_w.publish(*controller.diagnostics());
-                            }
-                            Err(_) => {
-                                stats_loop.skipped.fetch_add(1, Ordering::Relaxed);
-                            }
-                        }
-                    } else {
-                        stats_loop.skipped.fetch_add(1, Ordering::Relaxed);
+                    let t = ends.now();
+                    let read = robot.read_state(t, &mut q[..n], &mut qd[..n]);
+                    let state = read.then_some((&q[..n], &qd[..n]));
+                    if let Some(out) = ends.cycle(&mut controller, state) {
+                        robot.send_command(t, &out);
                     }
                     let done = Instant::now();
-                    let ns = (done - began).as_nanos() as u64;
-                    stats_loop.cycles.fetch_add(1, Ordering::Relaxed);
-                    stats_loop.total_step_ns.fetch_add(ns, Ordering::Relaxed);
-                    stats_loop.max_step_ns.fetch_max(ns, Ordering::Relaxed);
                     if done > deadline {
                         stats_loop.deadline_misses.fetch_add(1, Ordering::Relaxed);
                         // Re-phase after a miss rather than running late cycles back to back.
@@ -216,10 +267,7 @@ impl Runtime {
             }
             Err(_) => return Err("the control thread ended before its first cycle".into()),
         }
-        Ok((
-            Runtime { stop, thread: Some(thread), stats, start },
-            RuntimeIo { head: head_w, depth: depth_w, command: command_w, diagnostics: diag_r },
-        ))
+        Ok((Runtime { stop, thread: Some(thread), stats, start }, io))
     }
 
     /// Seconds since the runtime started: the clock of every time stamp it is given.

@@ -8,13 +8,22 @@
 //! re-syncs it when the link (re-)enters command mode, after a measurement timeout, and
 //! whenever the robot has not followed the command (more than `max_tracking_error`).
 
+use std::net::SocketAddr;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use tandem_control::{Controller, ControllerParams, DepthInput, HeadSample, StepInput, StepOutput};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use tandem_control::runtime::{LoopEnds, RuntimeIo, RuntimeStats, hand_overs};
+use tandem_control::{Controller, ControllerParams, StepOutput};
 use tandem_model::RobotModel;
 
-use crate::link::{JointCommandSource, LinkConfig, LinkPhase, MeasuredState};
+use tandem_rt::Scheduling;
+
+use crate::link::{JointCommandSource, Link, LinkConfig, LinkPhase, MeasuredState};
 use crate::packet::JOINTS;
+use crate::runner::{Runner, RunnerHandle};
 
 /// One control cycle of whatever drives the robot through the link.
 pub trait CycleStep {
@@ -29,47 +38,45 @@ pub trait CycleStep {
     fn after_answer(&mut self) {}
 }
 
-/// What the live controller needs besides the measurements: the latest head sample and
-/// depth frames, if the deployment has them (the sources live outside the FRI link).
-pub trait ControllerInputs {
-    /// The latest head sample (time on the controller's clock).
-    fn head(&mut self, t: f64) -> Option<HeadSample>;
-    /// Runs `f` with the latest depth input, or `None`.
-    fn with_depth(&mut self, t: f64, f: &mut dyn FnMut(Option<DepthInput<'_>>));
-}
-
-/// No head, no depth: the controller holds the arm (monitored stop). For bring-up of the link.
-pub struct NoInputs;
-
-impl ControllerInputs for NoInputs {
-    fn head(&mut self, _t: f64) -> Option<HeadSample> {
-        None
-    }
-    fn with_depth(&mut self, _t: f64, f: &mut dyn FnMut(Option<DepthInput<'_>>)) {
-        f(None)
-    }
-}
-
-/// The controller on the wall clock with its live inputs.
-pub struct LiveController<I: ControllerInputs> {
+/// The controller on the wall clock, with its live inputs — head samples, depth frames and
+/// operator commands — arriving from other threads through the control loop's hand-overs
+/// ([`tandem_control::runtime::hand_overs`]): a ROS 2 node's subscribers (`tandem ros` with
+/// `[fri]`), or nobody (`tandem fri`: no head, so stop mode, the arm held). The same cycle as
+/// the timed runtime's, paced by the link's packets instead of a timer.
+pub struct LiveController {
     controller: Controller,
-    inputs: I,
-    start: Instant,
+    ends: LoopEnds,
 }
 
-impl<I: ControllerInputs> LiveController<I> {
-    /// `controller` fed by `inputs`; its clock starts now.
-    pub fn new(controller: Controller, inputs: I) -> Self {
-        LiveController { controller, inputs, start: Instant::now() }
+impl LiveController {
+    /// `controller` with `cameras` depth frames of `size` each to come; the other threads'
+    /// ends of the hand-overs. The clock starts now.
+    pub fn new(
+        controller: Controller,
+        cameras: usize,
+        size: (u32, u32),
+    ) -> Result<(LiveController, RuntimeIo), String> {
+        let (ends, io) = hand_overs(&controller, cameras, size)?;
+        Ok((LiveController { controller, ends }, io))
     }
 
     /// The controller.
     pub fn controller(&self) -> &Controller {
         &self.controller
     }
+
+    /// Live figures of the loop (a deadline miss: a step longer than the cycle).
+    pub fn stats(&self) -> Arc<RuntimeStats> {
+        self.ends.stats.clone()
+    }
+
+    /// Seconds on the clock of the hand-overs' time stamps.
+    pub fn now(&self) -> f64 {
+        self.ends.now()
+    }
 }
 
-impl<I: ControllerInputs> CycleStep for LiveController<I> {
+impl CycleStep for LiveController {
     fn model(&self) -> &RobotModel {
         self.controller.model()
     }
@@ -83,14 +90,11 @@ impl<I: ControllerInputs> CycleStep for LiveController<I> {
     }
 
     fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
-        let t = self.start.elapsed().as_secs_f64();
-        let head = self.inputs.head(t);
-        let controller = &mut self.controller;
-        let mut out = None;
-        self.inputs.with_depth(t, &mut |depth| {
-            out =
-                controller.step(&StepInput { t, q, qd, head: head.as_ref(), depth }).ok().copied();
-        });
+        let began = Instant::now();
+        let out = self.ends.cycle(&mut self.controller, Some((q, qd)));
+        if began.elapsed().as_secs_f64() > self.controller.params().period {
+            self.ends.stats.deadline_misses.fetch_add(1, Ordering::Relaxed);
+        }
         out
     }
 }
@@ -197,6 +201,84 @@ impl<C: CycleStep> JointCommandSource for ControllerSource<C> {
     }
 }
 
+/// A link on its own thread, stepping a [`CycleStep`] once per measurement packet: the FRI
+/// counterpart of the timed [`tandem_control::runtime::Runtime`] (a ROS 2 node's or an operator
+/// interface's controller on a KRC).
+pub struct LinkThread<C: CycleStep> {
+    handle: RunnerHandle,
+    local: SocketAddr,
+    thread: Option<JoinHandle<Result<ControllerSource<C>, String>>>,
+}
+
+impl<C: CycleStep + Send + 'static> LinkThread<C> {
+    /// Binds `listen` for `model`'s link (its bounds, `stale_cycles`), makes the stepper (it
+    /// may keep the handle, to end the link itself) and starts the thread, scheduled as
+    /// `scheduling` says. An error, before any packet, when the address, the robot or the
+    /// scheduling is refused.
+    pub fn start(
+        model: &RobotModel,
+        listen: SocketAddr,
+        stale_cycles: u32,
+        scheduling: Scheduling,
+        make: impl FnOnce(RunnerHandle) -> C,
+    ) -> Result<Self, String> {
+        let link =
+            Link::new(LinkConfig::for_model(model, stale_cycles)?).map_err(|e| e.to_string())?;
+        let mut runner =
+            Runner::bind(listen, link).map_err(|e| format!("binding {listen}: {e}"))?;
+        let local = runner.local_addr().map_err(|e| e.to_string())?;
+        let handle = runner.handle();
+        let mut source = ControllerSource::new(make(handle.clone()))?;
+        let (scheduled_tx, scheduled) = std::sync::mpsc::sync_channel(1);
+        let thread = std::thread::Builder::new()
+            .name("tandem-fri-link".into())
+            .spawn(move || {
+                let applied = scheduling.apply_to_current_thread().map_err(|e| e.to_string());
+                let _ = scheduled_tx.send(applied.clone());
+                applied?;
+                runner.run(&mut source).map_err(|e| e.to_string())?;
+                Ok(source)
+            })
+            .map_err(|e| e.to_string())?;
+        match scheduled.recv() {
+            Ok(Ok(())) => Ok(LinkThread { handle, local, thread: Some(thread) }),
+            Ok(Err(e)) => Err(format!("link thread ({}): {e}", scheduling.describe())),
+            Err(_) => Err("the link thread ended before it started".into()),
+        }
+    }
+
+    /// The runner's handle: live statistics, stop.
+    pub fn handle(&self) -> &RunnerHandle {
+        &self.handle
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Whether the link has ended (stopped, or a socket error).
+    pub fn is_finished(&self) -> bool {
+        self.thread.as_ref().is_none_or(|t| t.is_finished())
+    }
+
+    /// Stops the link if it runs and returns what it stepped, or why it ended.
+    pub fn stop(mut self) -> Result<ControllerSource<C>, String> {
+        self.handle.stop();
+        let thread = self.thread.take().ok_or("the link thread was already joined")?;
+        thread.join().map_err(|_| "the link thread panicked".to_owned())?
+    }
+}
+
+impl<C: CycleStep> Drop for LinkThread<C> {
+    fn drop(&mut self) {
+        self.handle.stop();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,12 +302,12 @@ mod tests {
         }
     }
 
-    fn source() -> ControllerSource<LiveController<NoInputs>> {
+    fn source() -> ControllerSource<LiveController> {
         let model = RobotModel::builtin("lwr4").unwrap();
         let mut controller =
             Controller::new(model, ControllerParams::default(), Perception::Disabled).unwrap();
         controller.set_mode(Mode::Follow, 0.0);
-        ControllerSource::new(LiveController::new(controller, NoInputs)).unwrap()
+        ControllerSource::new(LiveController::new(controller, 0, (1, 1)).unwrap().0).unwrap()
     }
 
     #[test]
@@ -277,7 +359,8 @@ mod tests {
         let model = RobotModel::from_parts(&urdf, Some((&config, "two.toml")), &Default::default())
             .unwrap();
         let c = Controller::new(model, ControllerParams::default(), Perception::Disabled).unwrap();
-        let err = ControllerSource::new(LiveController::new(c, NoInputs)).err().unwrap();
+        let err =
+            ControllerSource::new(LiveController::new(c, 0, (1, 1)).unwrap().0).err().unwrap();
         assert!(err.contains("7 joints"), "{err}");
     }
 }

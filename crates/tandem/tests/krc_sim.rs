@@ -121,6 +121,10 @@ fn real_time_options_are_checked() {
     fails(tandem().args(krc).args(["--cpu", "100000"]).output().unwrap(), "--cpu");
     fails(tandem().args(["run", "--rt-priority", "10"]).output().unwrap(), "need --fri-listen");
     fails(tandem().args(["serve", "--cpu", "0"]).output().unwrap(), "need --fri-listen");
+    let serve = ["serve", "--bind", "127.0.0.1:0", "--fri-listen", "127.0.0.1:0"];
+    fails(tandem().args(serve).args(["--cpu", "100000"]).output().unwrap(), "pinning");
+    let run = ["run", "--fri-listen", "127.0.0.1:0", "--out", "/nonexistent/tandem-test"];
+    fails(tandem().args(run).args(["--cpu", "100000"]).output().unwrap(), "pinning");
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc::geteuid() } == 0 {
         let out = tandem().args(krc).args(["--rt-priority", "50"]).output().unwrap();

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use tandem_control::{Controller, ControllerParams, Perception};
-use tandem_fri::controller::{ControllerSource, LiveController, NoInputs};
+use tandem_fri::controller::{ControllerSource, LiveController};
 use tandem_fri::{Link, LinkPhase, LinkStats, Runner, RunnerHandle};
 use tandem_model::RobotModel;
 use tandem_ros::config::{Network, NodeConfig};
@@ -86,8 +86,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "tandem fri: no head tracker or camera is connected to this command: the controller holds the arm (stop mode) while the link runs"
     );
     let controller = Controller::new(model, params, Perception::Disabled)?;
-    let mut source = ControllerSource::new(LiveController::new(controller, NoInputs))
-        .map_err(anyhow::Error::msg)?;
+    // Nobody writes the inputs' hand-overs: no head sample ever arrives.
+    let (live, _inputs) = LiveController::new(controller, 0, (1, 1)).map_err(anyhow::Error::msg)?;
+    let mut source = ControllerSource::new(live).map_err(anyhow::Error::msg)?;
     let link =
         Link::new(source.link_config(args.stale_cycles)).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut runner =

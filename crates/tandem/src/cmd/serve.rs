@@ -5,12 +5,11 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 
 use anyhow::Context;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
-use tandem_fri::controller::ControllerSource;
-use tandem_fri::{Link, LinkConfig, LinkStats, Runner, RunnerHandle};
+use tandem_fri::controller::LinkThread;
+use tandem_fri::{LinkStats, RunnerHandle};
 use tandem_model::RobotModel;
 use tandem_model::nalgebra::Vector3;
 use tandem_sim::{RunOptions, Scenario, Simulation};
@@ -92,8 +91,8 @@ struct FriSession {
     sim: Arc<Mutex<Simulation>>,
     model: RobotModel,
     scenario: Scenario,
-    link: RunnerHandle,
-    thread: Option<JoinHandle<Result<(), String>>>,
+    handle: RunnerHandle,
+    link: Option<LinkThread<LinkedSimulation>>,
     ended: Option<String>,
     last: LinkStats,
     points: Vec<Vector3<f64>>,
@@ -110,54 +109,27 @@ impl FriSession {
             RunOptions { live: true, real_time: true, loop_cpu: cpu, ..RunOptions::default() };
         let sim = Simulation::new(scenario, &options).context("simulation")?;
         let model = sim.controller().model().clone();
-        let config = LinkConfig::for_model(&model, 3).map_err(anyhow::Error::msg)?;
-        let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let mut runner = Runner::bind(listen, link)
-            .with_context(|| format!("binding {listen} for the KRC's packets"))?;
-        let handle = runner.handle();
         let sim = Arc::new(Mutex::new(sim));
         let at_end = AtEnd::Restart(Box::new((scenario.clone(), options)));
-        let world = LinkedSimulation::new(sim.clone(), handle.clone(), at_end);
-        let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
-        eprintln!("tandem serve: waiting for the KRC's packets on {}", runner.local_addr()?);
-        let (scheduled_tx, scheduled) = std::sync::mpsc::channel();
-        let scheduling = cycle_thread.clone();
-        let thread =
-            std::thread::Builder::new().name("tandem-fri-link".into()).spawn(move || {
-                let applied = scheduling.apply(cpu).map_err(|e| format!("{e:#}"));
-                let _ = scheduled_tx.send(applied.clone());
-                applied?;
-                runner.run(&mut source).map_err(|e| e.to_string())?;
-                match source.into_stepper().error {
-                    Some(e) => Err(e.to_string()),
-                    None => Ok(()),
-                }
-            })?;
-        // The link thread is scheduled as asked before the session starts, or it fails.
-        match scheduled.recv() {
-            Ok(Ok(())) => eprintln!("tandem serve: link thread {}", cycle_thread.describe(cpu)),
-            Ok(Err(e)) => anyhow::bail!(e),
-            Err(_) => anyhow::bail!("the link thread ended before it started"),
-        }
+        let shared = sim.clone();
+        let scheduling = cycle_thread.scheduling(cpu);
+        let link = LinkThread::start(&model, listen, 3, scheduling, move |handle| {
+            LinkedSimulation::new(shared, handle, at_end)
+        })
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("the FRI link on {listen}"))?;
+        eprintln!("tandem serve: waiting for the KRC's packets on {}", link.local_addr());
+        eprintln!("tandem serve: link thread {}", scheduling.describe());
         Ok(FriSession {
             sim,
             model,
             scenario: scenario.clone(),
-            link: handle,
-            thread: Some(thread),
+            handle: link.handle().clone(),
+            link: Some(link),
             ended: None,
             last: LinkStats::default(),
             points: Vec::new(),
         })
-    }
-}
-
-impl Drop for FriSession {
-    fn drop(&mut self) {
-        self.link.stop();
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
     }
 }
 
@@ -180,12 +152,17 @@ impl Session for FriSession {
 
     fn advance(&mut self, _dt: f64) -> Result<(), String> {
         // The link's thread steps the simulation; this only reports its end.
-        if self.thread.as_ref().is_some_and(|t| t.is_finished()) {
-            let result = self.thread.take().map(|t| t.join());
-            self.ended = Some(match result {
-                Some(Ok(Err(e))) => format!("the FRI link ended: {e}"),
-                _ => "the FRI link ended".to_owned(),
-            });
+        if self.link.as_ref().is_some_and(|l| l.is_finished()) {
+            let result = self.link.take().map(LinkThread::stop);
+            let error = match result {
+                Some(Ok(source)) => source.into_stepper().error.map(|e| e.to_string()),
+                Some(Err(e)) => Some(e),
+                None => None,
+            };
+            self.ended =
+                Some(error.map_or("the FRI link ended".to_owned(), |e| {
+                    format!("the FRI link ended: {e}")
+                }));
         }
         self.ended.clone().map_or(Ok(()), Err)
     }
@@ -211,7 +188,7 @@ impl Session for FriSession {
             &mut self.points,
             out,
         );
-        let s = self.link.stats();
+        let s = self.handle.stats();
         out.robot_link = Some(RobotLink {
             name: "fri".into(),
             ok: !s.degraded_since(&self.last),
