@@ -212,6 +212,26 @@ impl Default for PublishConfig {
     }
 }
 
+/// The `[fri]` table: the robot on a KUKA FRI 1.x link (docs/fri.md) instead of the
+/// joint-state and command topics. The controller steps once per measurement packet; its
+/// inputs (head, depth, mode, `θ_d`) still come from ROS.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FriConfig {
+    /// Address to receive the KRC's measurement packets on (the card wired to the KRC, port
+    /// 49938 by FRI's default).
+    pub listen: std::net::SocketAddr,
+    /// Measurement timeout in cycles before the robot state is stale.
+    #[serde(default = "FriConfig::default_stale_cycles")]
+    pub stale_cycles: u32,
+}
+
+impl FriConfig {
+    fn default_stale_cycles() -> u32 {
+        3
+    }
+}
+
 /// The `[control_thread]` table: how the 5 ms control loop's thread is scheduled
 /// (docs/fri.md "Real-time scheduling").
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
@@ -283,6 +303,8 @@ pub struct RosConfig {
     pub depth: DepthConfig,
     /// `[control_thread]`.
     pub control_thread: ControlThread,
+    /// `[fri]`: the robot on an FRI link; absent, on the joint-state and command topics.
+    pub fri: Option<FriConfig>,
     /// `[[camera]]`: none means depth perception is disabled.
     pub camera: Vec<CameraConfig>,
     /// Directory relative paths are resolved against (the file's own).
@@ -343,6 +365,11 @@ impl RosConfig {
             && !tandem_rt::PRIORITIES.contains(&p)
         {
             return bad(format!("control_thread.rt_priority {p} outside 1–99"));
+        }
+        if let Some(f) = &self.fri
+            && !(1..=100).contains(&f.stale_cycles)
+        {
+            return bad(format!("fri.stale_cycles {} outside 1–100", f.stale_cycles));
         }
         if !(1..=1000).contains(&self.qos.depth) {
             return bad(format!("qos.depth {} outside 1–1000", self.qos.depth));
@@ -411,6 +438,9 @@ mod tests {
         let want = tandem_rt::Scheduling { rt_priority: Some(50), cpu: Some(1) };
         assert_eq!(c.control_thread.scheduling(), want);
         assert_eq!(RosConfig::default().control_thread.scheduling(), Default::default());
+        let fri = RosConfig::from_toml_str("[fri]\nlisten = \"10.0.0.2:49938\"", Path::new("."));
+        let fri = fri.unwrap().fri.unwrap();
+        assert_eq!((fri.listen.to_string().as_str(), fri.stale_cycles), ("10.0.0.2:49938", 3));
     }
 
     #[test]
@@ -429,6 +459,9 @@ mod tests {
             "[control_thread]\nrt_priority = 100",
             "[control_thread]\ncpu = -1",
             "[control_thread]\npriority = 50",
+            "[fri]\nstale_cycles = 3",
+            "[fri]\nlisten = \"nowhere\"",
+            "[fri]\nlisten = \"127.0.0.1:49938\"\nstale_cycles = 0",
         ] {
             assert!(RosConfig::from_toml_str(text, Path::new(".")).is_err(), "{text}");
         }

@@ -19,5 +19,5 @@ pub mod status;
 
 pub use config::{Network, RosConfig};
 pub use node::{NodeError, RosNode, RosRobot, Summary};
-pub use publish::{ExtraStatus, Level, StatusSource};
+pub use publish::{ExtraStatus, FriLinkStatus, Level, StatusSource};
 pub use status::StatusPublisher;

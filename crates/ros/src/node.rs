@@ -1,5 +1,6 @@
 //! The ROS 2 node: one DDS participant (loopback only unless configured otherwise), the
-//! controller's [`Runtime`] with a [`RobotPort`] over ROS, and three threads around it:
+//! controller's [`Runtime`] with a [`RobotPort`] over ROS — or, with `[fri]`, the controller
+//! stepped once per packet of a KUKA FRI link ([`LinkThread`]) — and three threads around it:
 //!
 //! - *inputs*: head pose, joint states, mode and `θ_d` → the runtime's hand-overs;
 //! - *depth*: depth images and camera info, cleaned of the robot at each frame's capture time
@@ -29,6 +30,8 @@ use tandem_control::runtime::{
 };
 use tandem_control::{Controller, ControllerParams, Diagnostics, Perception, StepOutput};
 use tandem_depth::{Camera, DepthImage, DistanceEngine, ProcessingParams};
+use tandem_fri::JOINTS;
+use tandem_fri::controller::{CycleStep, LinkThread, LiveController};
 use tandem_model::{KinematicsData, RobotModel};
 
 use crate::config::{Reliability, RosConfig};
@@ -37,7 +40,7 @@ use crate::msg::{
     CameraInfo, DiagnosticArray, Float64, Float64MultiArray, Header, Image, JointState,
     JointTrajectory, MarkerArray, PointStamped, PoseStamped, RosType, StringMsg,
 };
-use crate::publish::{self, InputCount, StatusSource};
+use crate::publish::{self, FriLinkStatus, InputCount, StatusSource};
 
 /// Why the node could not start.
 #[derive(Debug, thiserror::Error)]
@@ -136,6 +139,75 @@ impl InputStats {
     /// The last rejection (`input: reason`), empty if none.
     pub fn last_rejection(&self) -> String {
         self.last.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+/// What paces the node's controller: the runtime's timer with the robot on ROS topics, or the
+/// packets of an FRI link.
+enum ControlLoop {
+    Timed(Runtime),
+    Link {
+        link: LinkThread<LinkStepper>,
+        stats: Arc<RuntimeStats>,
+        /// The controller's clock: zero then.
+        epoch: Instant,
+        /// Held so that the output thread's command channel stays open (and empty).
+        _commands: SyncSender<StepOutput>,
+    },
+}
+
+impl ControlLoop {
+    /// Seconds on the controller's clock.
+    fn now(&self) -> f64 {
+        match self {
+            ControlLoop::Timed(r) => r.now(),
+            ControlLoop::Link { epoch, .. } => epoch.elapsed().as_secs_f64(),
+        }
+    }
+
+    fn stats(&self) -> &Arc<RuntimeStats> {
+        match self {
+            ControlLoop::Timed(r) => &r.stats,
+            ControlLoop::Link { stats, .. } => stats,
+        }
+    }
+
+    fn stop(self) {
+        match self {
+            ControlLoop::Timed(r) => {
+                r.stop();
+            }
+            ControlLoop::Link { link, .. } => {
+                if let Err(e) = link.stop() {
+                    eprintln!("tandem ros: the FRI link ended: {e}");
+                }
+            }
+        }
+    }
+}
+
+/// The node's controller on an FRI link: the live controller (inputs through the hand-overs)
+/// and, for the depth thread's self-removal, the state of every cycle.
+struct LinkStepper {
+    live: LiveController,
+    joints: Writer<JointSample>,
+}
+
+impl CycleStep for LinkStepper {
+    fn model(&self) -> &RobotModel {
+        self.live.model()
+    }
+
+    fn follow_cycle(&mut self, cycle: f64) -> bool {
+        self.live.follow_cycle(cycle)
+    }
+
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
+        let mut sample = JointSample { t: self.live.now(), ..JointSample::NONE };
+        sample.q[..JOINTS].copy_from_slice(q);
+        sample.qd[..JOINTS].copy_from_slice(qd);
+        self.joints.publish(sample);
+        self.live.step(q, qd)
     }
 }
 
@@ -251,7 +323,7 @@ pub struct Summary {
 
 /// A running Tandem ROS 2 node.
 pub struct RosNode {
-    runtime: Option<Runtime>,
+    control: Option<ControlLoop>,
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
     inputs: Arc<InputStats>,
@@ -384,22 +456,48 @@ impl RosNode {
 
         let (state_w, state_r) = handover(JointSample::NONE);
         let (cmd_tx, cmd_rx) = sync_channel(4);
-        let robot = RosRobot {
-            state: state_r,
-            max_age: config.robot.joint_state_max_age,
-            commands: cmd_tx,
-        };
         let size =
             cameras.first().map_or((1, 1), |c| (c.intrinsics().width, c.intrinsics().height));
         let scheduling = config.control_thread.scheduling();
-        let (runtime, io) =
-            Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)
-                .map_err(setup)?;
+        let mut extra = extra;
+        let (control, io, link_joints) = match &config.fri {
+            None => {
+                let robot = RosRobot {
+                    state: state_r,
+                    max_age: config.robot.joint_state_max_age,
+                    commands: cmd_tx,
+                };
+                let (runtime, io) =
+                    Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)
+                        .map_err(setup)?;
+                (ControlLoop::Timed(runtime), io, None)
+            }
+            Some(fri) => {
+                let (live, io) =
+                    LiveController::new(controller, cameras.len(), size).map_err(setup)?;
+                let (joints_w, joints_r) = handover(JointSample::NONE);
+                let stats = live.stats();
+                let epoch = Instant::now() - Duration::from_secs_f64(live.now());
+                let stepper = LinkStepper { live, joints: joints_w };
+                let link =
+                    LinkThread::start(&model, fri.listen, fri.stale_cycles, scheduling, |_| {
+                        stepper
+                    })
+                    .map_err(setup)?;
+                eprintln!(
+                    "tandem ros: the robot on an FRI link, listening on {}",
+                    link.local_addr()
+                );
+                extra.push(Box::new(FriLinkStatus::new(link.handle().clone())));
+                // Nothing is commanded over ROS: the output thread's channel stays empty.
+                (ControlLoop::Link { link, stats, epoch, _commands: cmd_tx }, io, Some(joints_r))
+            }
+        };
         let RuntimeIo { head, depth: depth_w, command: command_w, diagnostics } = io;
         let shared = Arc::new(Shared {
             stop: Arc::new(AtomicBool::new(false)),
             inputs: Arc::new(InputStats::default()),
-            clock: ClockMap::new(ros_now(), runtime.now()),
+            clock: ClockMap::new(ros_now(), control.now()),
             world: config.frames.world.clone(),
         });
         let control_points: Vec<String> =
@@ -423,11 +521,15 @@ impl RosNode {
         };
         threads.push(spawn("tandem-ros-inputs", Box::new(move || input.run()))?);
         if let Some(joint_sub) = depth_joint_sub {
+            let joints = match link_joints {
+                Some(r) => JointSource::Link(r),
+                None => JointSource::Topic(Box::new(joint_sub)),
+            };
             let mut history = JointHistory::new(model.dof(), history_len);
             history.max_extrapolation = config.depth.max_extrapolation;
             let depth_thread = DepthThread {
                 shared: shared.clone(),
-                joint_sub,
+                joints,
                 cameras: camera_subs,
                 removal: SelfRemoval::new(
                     model.clone(),
@@ -446,7 +548,7 @@ impl RosNode {
             outputs,
             commands: cmd_rx,
             diagnostics,
-            stats: runtime.stats.clone(),
+            stats: control.stats().clone(),
             status_period: Duration::from_secs_f64(1.0 / config.publish.status_rate),
             joint_names: names,
             control_points,
@@ -468,7 +570,7 @@ impl RosNode {
             cameras.len()
         );
         Ok(RosNode {
-            runtime: Some(runtime),
+            control: Some(control),
             stop: shared.stop.clone(),
             threads,
             inputs: shared.inputs.clone(),
@@ -479,7 +581,7 @@ impl RosNode {
 
     /// The control loop's live figures.
     pub fn stats(&self) -> &RuntimeStats {
-        &self.runtime.as_ref().expect("running").stats
+        self.control.as_ref().expect("running").stats()
     }
 
     /// The input counters.
@@ -493,9 +595,9 @@ impl RosNode {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
-        let runtime = self.runtime.take().expect("running");
-        let s = runtime.stats.clone();
-        runtime.stop();
+        let control = self.control.take().expect("running");
+        let s = control.stats().clone();
+        control.stop();
         let cycles = s.cycles.load(Ordering::Relaxed);
         Summary {
             cycles,
@@ -632,7 +734,7 @@ impl InputThread {
 
 struct DepthThread {
     shared: Arc<Shared>,
-    joint_sub: Subscription<JointState>,
+    joints: JointSource,
     cameras: Vec<(Subscription<Image>, Option<Subscription<CameraInfo>>, String)>,
     removal: SelfRemoval,
     history: JointHistory,
@@ -640,11 +742,20 @@ struct DepthThread {
     writer: Writer<DepthFrames>,
 }
 
+/// Where the depth thread's joint history comes from.
+enum JointSource {
+    /// The joint-state topic.
+    Topic(Box<Subscription<JointState>>),
+    /// The FRI link: the state of each control cycle (read when the thread wakes, ≥ 30 Hz
+    /// with a camera).
+    Link(Reader<JointSample>),
+}
+
 impl DepthThread {
     fn run(self) {
         let DepthThread {
             shared: s,
-            mut joint_sub,
+            mut joints,
             mut cameras,
             mut removal,
             mut history,
@@ -653,7 +764,12 @@ impl DepthThread {
         } = self;
         let Ok(mut poll) = Poll::new() else { return };
         let reg = poll.registry();
-        let mut ok = reg.register(&mut joint_sub, Token(0), Interest::READABLE).is_ok();
+        let mut ok = match &mut joints {
+            JointSource::Topic(sub) => {
+                reg.register(sub.as_mut(), Token(0), Interest::READABLE).is_ok()
+            }
+            JointSource::Link(_) => true,
+        };
         for (i, (img, info, _)) in cameras.iter_mut().enumerate() {
             ok &= reg.register(img, Token(1 + 2 * i), Interest::READABLE).is_ok();
             if let Some(info) = info {
@@ -675,13 +791,21 @@ impl DepthThread {
             if poll.poll(&mut events, Some(POLL_TIMEOUT)).is_err() {
                 continue;
             }
-            drain(&joint_sub, &s.inputs, None, |m| {
-                // Counted (and rejections reported) by the input thread, which sees the same.
-                if let Ok(j) = map.convert(&m, &s.clock, &previous) {
-                    previous = j;
-                    history.push(j.t, &j.q[..n]);
+            match &mut joints {
+                JointSource::Topic(sub) => drain(sub, &s.inputs, None, |m| {
+                    // Counted (and rejections reported) by the input thread, which sees the same.
+                    if let Ok(j) = map.convert(&m, &s.clock, &previous) {
+                        previous = j;
+                        history.push(j.t, &j.q[..n]);
+                    }
+                }),
+                JointSource::Link(r) => {
+                    let (j, fresh) = r.latest();
+                    if fresh && j.t.is_finite() {
+                        history.push(j.t, &j.q[..n]);
+                    }
                 }
-            });
+            }
             let mut fresh = false;
             for (i, (img, info, frame_id)) in cameras.iter().enumerate() {
                 if let Some(info) = info {

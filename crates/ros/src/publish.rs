@@ -54,6 +54,41 @@ impl<F: FnMut() -> ExtraStatus + Send> StatusSource for F {
     }
 }
 
+/// An FRI link's live status, `tandem: fri link`: ERROR while no measurement arrives, WARN
+/// when it degraded since the last report ([`tandem_fri::LinkStats::degraded_since`]), OK
+/// otherwise; the figures of [`tandem_fri::LinkStats::key_values`].
+pub struct FriLinkStatus {
+    handle: tandem_fri::RunnerHandle,
+    last: tandem_fri::LinkStats,
+}
+
+impl FriLinkStatus {
+    /// The status of the link behind `handle`.
+    pub fn new(handle: tandem_fri::RunnerHandle) -> Self {
+        FriLinkStatus { handle, last: tandem_fri::LinkStats::default() }
+    }
+}
+
+impl StatusSource for FriLinkStatus {
+    fn status(&mut self) -> ExtraStatus {
+        let s = self.handle.stats();
+        let level = if s.phase == tandem_fri::LinkPhase::Waiting {
+            Level::Error
+        } else if s.degraded_since(&self.last) {
+            Level::Warn
+        } else {
+            Level::Ok
+        };
+        self.last = s;
+        ExtraStatus {
+            name: "tandem: fri link".into(),
+            level,
+            message: s.status_line(),
+            values: s.key_values(),
+        }
+    }
+}
+
 /// The joint position command for a forward position controller (`data` = `q`, model order).
 pub fn position_command(out: &StepOutput) -> Float64MultiArray {
     Float64MultiArray { layout: MultiArrayLayout::default(), data: out.q().to_vec() }

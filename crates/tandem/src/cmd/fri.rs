@@ -8,10 +8,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use tandem_control::{Controller, ControllerParams, Perception};
 use tandem_fri::controller::{ControllerSource, LiveController};
-use tandem_fri::{Link, LinkPhase, LinkStats, Runner, RunnerHandle};
+use tandem_fri::{Link, Runner};
 use tandem_model::RobotModel;
 use tandem_ros::config::{Network, NodeConfig};
-use tandem_ros::{ExtraStatus, Level, StatusPublisher};
+use tandem_ros::{FriLinkStatus, StatusPublisher};
 
 /// Arguments of `tandem fri`.
 #[derive(clap::Args)]
@@ -44,26 +44,6 @@ pub struct Args {
     ros_all_interfaces: bool,
     #[command(flatten)]
     cycle_thread: crate::cycle_thread::CycleThread,
-}
-
-/// The link's live status as a ROS 2 diagnostic: ERROR while no measurement arrives, WARN when
-/// it degraded since the last report ([`tandem_fri::LinkStats::degraded_since`]), OK otherwise.
-fn link_status(handle: &RunnerHandle, last: &mut LinkStats) -> ExtraStatus {
-    let s = handle.stats();
-    let level = if s.phase == LinkPhase::Waiting {
-        Level::Error
-    } else if s.degraded_since(last) {
-        Level::Warn
-    } else {
-        Level::Ok
-    };
-    *last = s;
-    ExtraStatus {
-        name: "tandem: fri link".into(),
-        level,
-        message: s.status_line(),
-        values: s.key_values(),
-    }
 }
 
 /// Runs `tandem fri`: prints the link's and the controller's counters at the end.
@@ -123,8 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 network: if args.ros_all_interfaces { Network::All } else { Network::Loopback },
                 ..NodeConfig::default()
             };
-            let (h, mut last) = (handle.clone(), LinkStats::default());
-            let source = move || link_status(&h, &mut last);
+            let source = FriLinkStatus::new(handle.clone());
             let p = StatusPublisher::start(&node, "/diagnostics", 2.0, vec![Box::new(source)])
                 .context("ROS 2 status publisher")?;
             eprintln!("tandem fri: link status on ROS 2 /diagnostics, domain {domain_id}");
