@@ -5,23 +5,16 @@ removes the robot at the link's joint states, nothing is commanded over ROS, and
 status is on /diagnostics."""
 
 import signal
-import socket
 import subprocess
 import time
 
 import numpy as np
 
 from peer import HEAD, LOOK_AT, wall_mm
-from test_fri_status import TANDEM
+from test_fri_status import TANDEM, free_udp_port
 from test_interop import CONTROLLER, values, vec, wait_status
 
 LINK = "tandem: fri link"
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def link_phase_unlocked(peer):
