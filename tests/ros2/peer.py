@@ -183,6 +183,7 @@ class Peer:
         self.targets = []
         self.clearances = []
         self.markers = []
+        self.joint_states = []  # what anybody else publishes on /joint_states (Tandem on FRI)
         self.head_pub = n.create_publisher(PoseStamped, "/tandem/head_pose", qos_profile_sensor_data)
         self.joint_pub = n.create_publisher(JointState, "/joint_states", qos_profile_sensor_data)
         self.image_pub = n.create_publisher(Image, "/camera/depth/image_raw", qos_profile_sensor_data)
@@ -196,6 +197,7 @@ class Peer:
         n.create_subscription(PointStamped, "/tandem/target", lambda m: self._keep(self.targets, m), reliable)
         n.create_subscription(Float64MultiArray, "/tandem/clearances", lambda m: self._keep(self.clearances, m), reliable)
         n.create_subscription(MarkerArray, "/tandem/markers", lambda m: self._keep(self.markers, m), reliable)
+        n.create_subscription(JointState, "/joint_states", self._on_joint_state, qos_profile_sensor_data)
         n.create_timer(1.0 / joint_rate, self._publish_joints)
         n.create_timer(1.0 / head_rate, self._publish_head)
         n.create_timer(1.0 / 30.0, self._publish_depth)
@@ -211,6 +213,10 @@ class Peer:
         with self.lock:
             store.append((time.time(), msg))
             del store[:-2000]
+
+    def _on_joint_state(self, msg):
+        if "gripper_finger" not in msg.name:  # not the peer's own
+            self._keep(self.joint_states, msg)
 
     def _on_command(self, msg):
         # The simulated robot reaches every position command exactly.

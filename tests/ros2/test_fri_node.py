@@ -1,8 +1,8 @@
 """`tandem ros` with `[fri]`: the robot on a KUKA FRI link (`tandem krc-sim` over loopback
 UDP) while the controller's inputs come from ROS 2 (rclpy on Fast DDS): head pose, depth images
 and camera info. The controller follows the head with the arm the KRC moves, the depth thread
-removes the robot at the link's joint states, nothing is commanded over ROS, and the link's
-status is on /diagnostics."""
+removes the robot at the link's joint states, nothing is commanded over ROS, the link's joint
+states are on /joint_states and its status on /diagnostics."""
 
 import signal
 import subprocess
@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from peer import HEAD, LOOK_AT, wall_mm
+from peer import HEAD, JOINTS, LOOK_AT, wall_mm
 from test_fri_status import TANDEM, free_udp_port
 from test_interop import CONTROLLER, values, vec, wait_status
 
@@ -60,8 +60,16 @@ def test_the_robot_on_fri_follows_the_head_from_ros(start):
         level, _, link = peer.latest_status(LINK)
         assert link["phase"] == "Command" and int(link["lost"]) == 0, link
         assert link["answered"] == link["accepted"] and int(link["accepted"]) > 500, link
-        # Nothing was commanded over ROS: the robot is on the link.
+        # Nothing was commanded over ROS: the robot is on the link, whose joint states the node
+        # publishes on /joint_states (the configured names, the state of each cycle, ≈ 100 Hz).
         assert not peer.commands and not peer.trajectories
+        with peer.lock:
+            states = [(t, m) for t, m in peer.joint_states if t > time.time() - 3.0]
+        assert len(states) > 150, len(states)
+        t_last, last = states[-1]
+        assert list(last.name) == JOINTS and len(last.position) == len(last.velocity) == 7
+        assert abs(last.header.stamp.sec + last.header.stamp.nanosec * 1e-9 - t_last) < 0.5
+        assert np.abs(np.array(last.position) - vec(values(peer, CONTROLLER)["q"])).max() < 0.05
         assert tandem.alive()
     finally:
         krc.send_signal(signal.SIGTERM)

@@ -191,6 +191,8 @@ impl ControlLoop {
 struct LinkStepper {
     live: LiveController,
     joints: Writer<JointSample>,
+    /// The same, for the output thread's `/joint_states`.
+    published: Writer<JointSample>,
 }
 
 impl CycleStep for LinkStepper {
@@ -207,6 +209,7 @@ impl CycleStep for LinkStepper {
         sample.q[..JOINTS].copy_from_slice(q);
         sample.qd[..JOINTS].copy_from_slice(qd);
         self.joints.publish(sample);
+        self.published.publish(sample);
         self.live.step(q, qd)
     }
 }
@@ -476,9 +479,10 @@ impl RosNode {
                 let (live, io) =
                     LiveController::new(controller, cameras.len(), size).map_err(setup)?;
                 let (joints_w, joints_r) = handover(JointSample::NONE);
+                let (published_w, published_r) = handover(JointSample::NONE);
                 let stats = live.stats();
                 let epoch = Instant::now() - Duration::from_secs_f64(live.now());
-                let stepper = LinkStepper { live, joints: joints_w };
+                let stepper = LinkStepper { live, joints: joints_w, published: published_w };
                 let link =
                     LinkThread::start(&model, fri.listen, fri.stale_cycles, scheduling, |_| {
                         stepper
@@ -490,7 +494,8 @@ impl RosNode {
                 );
                 extra.push(Box::new(FriLinkStatus::new(link.handle().clone())));
                 // Nothing is commanded over ROS: the output thread's channel stays empty.
-                (ControlLoop::Link { link, stats, epoch, _commands: cmd_tx }, io, Some(joints_r))
+                let loop_ = ControlLoop::Link { link, stats, epoch, _commands: cmd_tx };
+                (loop_, io, Some((joints_r, published_r)))
             }
         };
         let RuntimeIo { head, depth: depth_w, command: command_w, diagnostics } = io;
@@ -520,8 +525,9 @@ impl RosNode {
             operator,
         };
         threads.push(spawn("tandem-ros-inputs", Box::new(move || input.run()))?);
+        let (depth_link_joints, published_joints) = link_joints.unzip();
         if let Some(joint_sub) = depth_joint_sub {
-            let joints = match link_joints {
+            let joints = match depth_link_joints {
                 Some(r) => JointSource::Link(r),
                 None => JointSource::Topic(Box::new(joint_sub)),
             };
@@ -556,6 +562,10 @@ impl RosNode {
             kin: KinematicsData::new(&model),
             model,
             extra,
+            link_joints: match published_joints {
+                Some(r) => Some((ep.publisher::<JointState>(&t.joint_states, &sensor)?, r)),
+                None => None,
+            },
         };
         threads.push(spawn("tandem-ros-outputs", Box::new(move || output.run()))?);
         eprintln!(
@@ -610,6 +620,9 @@ impl RosNode {
         }
     }
 }
+
+/// The output thread's period for `/joint_states` with the robot on an FRI link (100 Hz).
+const LINK_JOINT_STATES: Duration = Duration::from_millis(10);
 
 /// How long a thread waits for DDS events before checking the stop flag.
 const POLL_TIMEOUT: Duration = Duration::from_millis(50);
@@ -874,6 +887,9 @@ struct Outputs {
 }
 
 struct OutputThread {
+    /// With the robot on an FRI link: `/joint_states` of every cycle it read (at most every
+    /// [`LINK_JOINT_STATES`]).
+    link_joints: Option<(Option<Publisher<JointState>>, Reader<JointSample>)>,
     shared: Arc<Shared>,
     outputs: Outputs,
     commands: Receiver<StepOutput>,
@@ -901,7 +917,8 @@ impl OutputThread {
         let s = self.shared.clone();
         let mut next_status = Instant::now();
         while !s.stop.load(Ordering::Relaxed) {
-            let wait = next_status.saturating_duration_since(Instant::now()).min(POLL_TIMEOUT);
+            let poll = if self.link_joints.is_some() { LINK_JOINT_STATES } else { POLL_TIMEOUT };
+            let wait = next_status.saturating_duration_since(Instant::now()).min(poll);
             match self.commands.recv_timeout(wait) {
                 Ok(mut out) => {
                     // Behind (a slow reliable subscriber): only the newest command goes out.
@@ -915,6 +932,19 @@ impl OutputThread {
                 }
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
+            }
+            if let Some((publisher, joints)) = &mut self.link_joints {
+                let (j, fresh) = joints.latest();
+                if fresh && j.t.is_finite() {
+                    let n = self.joint_names.len();
+                    send(publisher, || JointState {
+                        header: Header { stamp: s.clock.to_ros(j.t), frame_id: String::new() },
+                        name: self.joint_names.clone(),
+                        position: j.q[..n].to_vec(),
+                        velocity: j.qd[..n].to_vec(),
+                        effort: Vec::new(),
+                    });
+                }
             }
             let now = Instant::now();
             if now >= next_status {
