@@ -105,19 +105,54 @@ impl JointHistory {
         let span = self.t[b] - self.t[a];
         let w = if span > 0.0 { (t - self.t[a]) / span } else { 1.0 };
         for j in 0..n {
-            out[j] = self.q[a][j] * (1.0 - w) + self.q[b][j] * w;
+            out[j] = self.q[a][j] + (self.q[b][j] - self.q[a][j]) * w;
         }
         Ok(())
+    }
+}
+
+/// The capsules self-removal takes out of a frame: the robot's collision model at its
+/// configuration at the frame's capture time, looked up in the joint history. The one
+/// definition of "where the robot was" for cleaning a frame, in `tandem ros` ([`SelfRemoval`])
+/// and in the simulator (whose render threads then run the same [`FrameProcessor::process`]).
+pub struct RobotCapsules {
+    kin: KinematicsData,
+    capsules: Vec<Capsule>,
+}
+
+impl RobotCapsules {
+    /// Buffers for `model`.
+    pub fn new(model: &RobotModel) -> Self {
+        let zero = Capsule { a: Default::default(), b: Default::default(), radius: 0.0 };
+        RobotCapsules { kin: KinematicsData::new(model), capsules: vec![zero; model.collision.len()] }
+    }
+
+    /// The capsules of `model` at its configuration at `stamp` per `history`.
+    pub fn at(
+        &mut self,
+        model: &RobotModel,
+        history: &JointHistory,
+        stamp: f64,
+    ) -> Result<&[Capsule], PerceptionError> {
+        let n = model.dof();
+        let mut q = [0.0; MAX_DOF];
+        history.at(stamp, &mut q[..n])?;
+        forward_kinematics(model, &mut self.kin, &q[..n], &[0.0; MAX_DOF][..n])
+            .map_err(|e| PerceptionError::Depth(DepthError::InvalidPose(e.to_string())))?;
+        for (i, c) in self.capsules.iter_mut().enumerate() {
+            let (a, b, radius) = self.kin.collision_world(model, i).segment();
+            *c = Capsule { a: a.coords, b: b.coords, radius };
+        }
+        Ok(&self.capsules)
     }
 }
 
 /// Robot self-removal for a set of cameras, at each frame's capture time.
 pub struct SelfRemoval {
     model: RobotModel,
-    kin: KinematicsData,
+    capsules: RobotCapsules,
     cameras: Vec<Camera>,
     processors: Vec<FrameProcessor>,
-    capsules: Vec<Capsule>,
     /// Padding, margins and the speckle filter.
     pub params: ProcessingParams,
 }
@@ -126,18 +161,7 @@ impl SelfRemoval {
     /// A pipeline for `model` seen by `cameras`.
     pub fn new(model: RobotModel, cameras: Vec<Camera>, params: ProcessingParams) -> Self {
         let processors = cameras.iter().map(FrameProcessor::new).collect();
-        let capsules = vec![
-            Capsule { a: Default::default(), b: Default::default(), radius: 0.0 };
-            model.collision.len()
-        ];
-        SelfRemoval {
-            kin: KinematicsData::new(&model),
-            model,
-            cameras,
-            processors,
-            capsules,
-            params,
-        }
+        SelfRemoval { capsules: RobotCapsules::new(&model), model, cameras, processors, params }
     }
 
     /// The cameras, in the order of their frames.
@@ -157,20 +181,7 @@ impl SelfRemoval {
         if camera >= self.cameras.len() {
             return Err(PerceptionError::NoCamera(camera));
         }
-        let n = self.model.dof();
-        let mut q = [0.0; MAX_DOF];
-        history.at(stamp, &mut q[..n])?;
-        forward_kinematics(&self.model, &mut self.kin, &q[..n], &[0.0; MAX_DOF][..n])
-            .map_err(|e| PerceptionError::Depth(DepthError::InvalidPose(e.to_string())))?;
-        for (i, c) in self.capsules.iter_mut().enumerate() {
-            let (a, b, radius) = self.kin.collision_world(&self.model, i).segment();
-            *c = Capsule { a: a.coords, b: b.coords, radius };
-        }
-        Ok(self.processors[camera].process(
-            &self.cameras[camera],
-            &self.params,
-            &self.capsules,
-            image,
-        )?)
+        let capsules = self.capsules.at(&self.model, history, stamp)?;
+        Ok(self.processors[camera].process(&self.cameras[camera], &self.params, capsules, image)?)
     }
 }

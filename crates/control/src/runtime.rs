@@ -27,13 +27,58 @@ pub trait RobotPort: Send {
     fn send_command(&mut self, t: f64, command: Option<&StepOutput>) -> bool;
 }
 
-/// The depth frames of all cameras with their capture time.
+/// The depth frames of all cameras with their capture time: what the perception stage hands
+/// to the step (`tandem ros`'s depth thread, the simulator's cameras).
 #[derive(Clone)]
 pub struct DepthFrames {
     /// One processed frame per camera (robot removed).
     pub frames: Vec<DepthImage>,
-    /// Capture time (s) on the runtime's clock; NaN until a first frame arrives.
+    /// The version of each frame (0: none yet): which frames a hand-over slot must copy.
+    pub versions: Vec<u64>,
+    /// Capture time of the set (s) on the loop's clock: its oldest frame's; NaN until every
+    /// camera has delivered one ([`set_stamp`]).
     pub stamp: f64,
+}
+
+/// One camera's latest frame as the perception stage offers it to [`DepthFrames::update_from`].
+pub struct LatestFrame<'a> {
+    /// The processed frame (`None`: none yet).
+    pub image: Option<&'a DepthImage>,
+    /// Its version: changes whenever the image does (0: none yet).
+    pub version: u64,
+    /// Its capture time (s; NaN: none yet).
+    pub captured: f64,
+}
+
+impl DepthFrames {
+    /// Brings this hand-over slot up to date with every camera's latest frame: copies a frame
+    /// only when its version is not the slot's (a slot may be two publications old), and sets
+    /// the set's stamp by [`set_stamp`]. Without allocation when the sizes are unchanged.
+    pub fn update_from<'a>(&mut self, latest: impl IntoIterator<Item = LatestFrame<'a>>) {
+        let mut oldest = f64::INFINITY;
+        let mut complete = true;
+        for (i, l) in latest.into_iter().enumerate().take(self.frames.len()) {
+            if let Some(image) = l.image
+                && self.versions[i] != l.version
+            {
+                self.frames[i].clone_from(image);
+                self.versions[i] = l.version;
+            }
+            complete &= l.captured.is_finite();
+            oldest = oldest.min(l.captured);
+        }
+        self.stamp = if complete && oldest.is_finite() { oldest } else { f64::NAN };
+    }
+}
+
+/// The stamp of a set of frames captured at `stamps`: its oldest frame's, so staleness is
+/// judged by the oldest view; none until every camera has delivered a frame (a camera that
+/// never did must not count as seeing nothing).
+pub fn set_stamp(stamps: &[f64]) -> Option<f64> {
+    if stamps.iter().any(|s| !s.is_finite()) {
+        return None;
+    }
+    Some(stamps.iter().copied().fold(f64::INFINITY, f64::min))
 }
 
 /// The operator's latest choice (the menu): mode and pointing half-angle, with a sequence
@@ -119,7 +164,11 @@ pub fn hand_overs(
     let blank = DepthImage::new(width, height).map_err(|e| e.to_string())?;
     let (head_w, head_r) = handover(None);
     let (depth_w, depth_r) =
-        handover(DepthFrames { frames: vec![blank; cameras], stamp: f64::NAN });
+        handover(DepthFrames {
+            frames: vec![blank; cameras],
+            versions: vec![0; cameras],
+            stamp: f64::NAN,
+        });
     let initial = OperatorCommand {
         seq: 0,
         mode: controller.requested_mode(),
@@ -145,17 +194,19 @@ impl LoopEnds {
         self.start.elapsed().as_secs_f64()
     }
 
-    /// One cycle at the robot state `q`, `qd` (`None`: no state this cycle, skipped): the
-    /// step's command, or `None` when it failed (counted as skipped). Counts the cycle and its
-    /// step time; what a deadline miss is depends on what paces the loop (the caller counts).
-    /// Publish the diagnostics with [`LoopEnds::publish`] once the command is sent.
+    /// One cycle at time `t` on the hand-overs' clock ([`LoopEnds::now`] for a loop on the
+    /// wall clock; the simulated time in the simulator) and the robot state `q`, `qd` (`None`:
+    /// no state this cycle, skipped): the step's command, or `None` when it failed (counted as
+    /// skipped). Counts the cycle and its step time; what a deadline miss is depends on what
+    /// paces the loop (the caller counts). Publish the diagnostics with [`LoopEnds::publish`]
+    /// once the command is sent.
     pub fn cycle(
         &mut self,
         controller: &mut Controller,
+        t: f64,
         state: Option<(&[f64], &[f64])>,
     ) -> Option<StepOutput> {
         let began = Instant::now();
-        let t = (began - self.start).as_secs_f64();
         let (cmd, fresh) = self.command.latest();
         if fresh && cmd.seq != self.applied_seq {
             self.applied_seq = cmd.seq;
@@ -257,7 +308,7 @@ impl Runtime {
                     let t = ends.now();
                     let read = robot.read_state(t, &mut q[..n], &mut qd[..n]);
                     let state = read.then_some((&q[..n], &qd[..n]));
-                    let out = ends.cycle(&mut controller, state);
+                    let out = ends.cycle(&mut controller, t, state);
                     let braked = robot.send_command(t, out.as_ref());
                     if out.is_some() {
                         ends.publish(&controller, braked);
@@ -302,3 +353,56 @@ impl Runtime {
 /// missing stamp means no depth input).
 static EMPTY_FRAME: std::sync::LazyLock<DepthImage> =
     std::sync::LazyLock::new(|| DepthImage::new(1, 1).expect("1×1 image"));
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_set_is_as_old_as_its_oldest_frame_and_incomplete_without_every_camera() {
+        assert_eq!(set_stamp(&[2.0, 1.5, 3.0]), Some(1.5));
+        assert_eq!(set_stamp(&[2.0, f64::NAN]), None);
+        assert_eq!(set_stamp(&[f64::NAN, 2.0]), None);
+    }
+
+    /// A slot two publications old gets every frame that changed since, and only those; its
+    /// stamp follows [`set_stamp`].
+    /// A 4 × 3 frame with one reading, `d` metres at pixel `k` (row-major).
+    fn frame(k: usize, d: f32) -> DepthImage {
+        let mut metres = [0.0; 12];
+        metres[k] = d;
+        let mut image = DepthImage::new(4, 3).unwrap();
+        image.load_metres(&metres, &tandem_depth::DepthRange::KINECT_V1).unwrap();
+        image
+    }
+
+    #[test]
+    fn a_slot_copies_the_frames_whose_version_it_lacks() {
+        let blank = DepthImage::new(4, 3).unwrap();
+        let mut slot =
+            DepthFrames { frames: vec![blank.clone(); 2], versions: vec![0; 2], stamp: f64::NAN };
+        let (a, b) = (frame(5, 1.5), frame(10, 2.5));
+        // Camera 1 has not delivered yet: frame 0 copied, no stamp.
+        slot.update_from([
+            LatestFrame { image: Some(&a), version: 1, captured: 0.1 },
+            LatestFrame { image: None, version: 0, captured: f64::NAN },
+        ]);
+        assert_eq!((slot.frames[0].get(1, 1), slot.versions.clone()), (Some(1.5), vec![1, 0]));
+        assert!(slot.stamp.is_nan());
+        // The same version is not copied again (the slot's frame is kept as it is).
+        slot.frames[0] = frame(0, 3.0);
+        slot.update_from([
+            LatestFrame { image: Some(&a), version: 1, captured: 0.1 },
+            LatestFrame { image: Some(&b), version: 1, captured: 0.2 },
+        ]);
+        assert_eq!(slot.frames[0].get(0, 0), Some(3.0));
+        assert_eq!(slot.frames[1], b);
+        assert_eq!(slot.stamp, 0.1);
+        // A new version of frame 0 replaces it whole.
+        slot.update_from([
+            LatestFrame { image: Some(&b), version: 2, captured: 0.3 },
+            LatestFrame { image: Some(&b), version: 1, captured: 0.2 },
+        ]);
+        assert_eq!((slot.frames[0].clone(), slot.stamp), (b, 0.2));
+    }
+}

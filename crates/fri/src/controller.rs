@@ -91,7 +91,8 @@ impl CycleStep for LiveController {
 
     fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
         let began = Instant::now();
-        let out = self.ends.cycle(&mut self.controller, Some((q, qd)));
+        let t = self.ends.now();
+        let out = self.ends.cycle(&mut self.controller, t, Some((q, qd)));
         if out.is_some() {
             // The link's guard acts after this returns; it counts its own interventions.
             self.ends.publish(&self.controller, false);

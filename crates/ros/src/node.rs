@@ -25,7 +25,9 @@ use ros2_client::qos::{Durability, History, Reliability as QosReliability, WhenF
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use tandem_control::handover::{Reader, Writer, handover};
 use tandem_control::perception::{JointHistory, SelfRemoval};
-use tandem_control::runtime::{DepthFrames, OperatorCommand, Runtime, RuntimeIo, RuntimeStats};
+use tandem_control::runtime::{
+    DepthFrames, LatestFrame, OperatorCommand, Runtime, RuntimeIo, RuntimeStats, set_stamp,
+};
 use tandem_control::{Controller, ControllerParams, Diagnostics, Perception, StepOutput};
 use tandem_depth::{Camera, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_fri::JOINTS;
@@ -766,6 +768,7 @@ impl DepthThread {
         let cams: Vec<Camera> = removal.cameras().to_vec();
         let mut frames: Vec<DepthImage> = cams.iter().map(DepthImage::for_camera).collect();
         let mut stamps = vec![f64::NAN; cams.len()];
+        let mut versions = vec![0_u64; cams.len()];
         let mut consistent = vec![true; cams.len()];
         let mut events = Events::with_capacity(16);
         let n = map.names().len();
@@ -818,32 +821,26 @@ impl DepthThread {
                     match result {
                         Ok(t) => {
                             stamps[i] = t;
+                            versions[i] += 1;
                             fresh = true;
                         }
                         Err(e) => s.inputs.rejected(Input::Depth, &e),
                     }
                 });
             }
-            if fresh && let Some(stamp) = set_stamp(&stamps) {
+            if fresh && set_stamp(&stamps).is_some() {
                 writer.publish_with(|d| {
-                    for (dst, src) in d.frames.iter_mut().zip(&frames) {
-                        dst.clone_from(src);
-                    }
-                    d.stamp = stamp;
+                    d.update_from(frames.iter().zip(&versions).zip(&stamps).map(
+                        |((image, &version), &captured)| LatestFrame {
+                            image: Some(image),
+                            version,
+                            captured,
+                        },
+                    ))
                 });
             }
         }
     }
-}
-
-/// The stamp of a set of frames: its oldest frame's, so staleness is judged by the oldest
-/// view; none until every camera has delivered a frame (a camera that never did must not
-/// count as seeing nothing).
-fn set_stamp(stamps: &[f64]) -> Option<f64> {
-    if stamps.iter().any(|s| !s.is_finite()) {
-        return None;
-    }
-    Some(stamps.iter().copied().fold(f64::INFINITY, f64::min))
 }
 
 struct Outputs {
@@ -950,17 +947,5 @@ impl OutputThread {
         send(&self.outputs.target, || publish::target(&d, header.clone()));
         send(&self.outputs.clearances, || publish::clearances(&d));
         send(&self.outputs.markers, || publish::markers(&header, &d, &self.model, &mut self.kin));
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_frame_set_is_as_old_as_its_oldest_frame_and_incomplete_without_every_camera() {
-        assert_eq!(set_stamp(&[2.0, 1.5, 3.0]), Some(1.5));
-        assert_eq!(set_stamp(&[2.0, f64::NAN]), None);
-        assert_eq!(set_stamp(&[f64::NAN, 2.0]), None);
     }
 }

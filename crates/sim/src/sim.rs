@@ -2,15 +2,27 @@
 //! samples, depth frames rendered from their capture time on, with the scene and the robot's
 //! configuration at that time), step the controller, command the robot, and record the cycle
 //! with its ground truth.
+//!
+//! The simulator is a set of ports around the code that runs on a robot: the operator's
+//! commands, the head tracker and the cameras publish into the hand-overs of the control loop
+//! ([`tandem_control::runtime::hand_overs`]), the cycle is [`LoopEnds::cycle`] (as in
+//! `tandem ros`, `tandem fri` and the operator interface's live session), its command leaves
+//! through the port's guard ([`CommandStream`]), and frames are cleaned of the robot at its
+//! configuration at their capture time from the perception stage's [`JointHistory`] and
+//! [`RobotCapsules`] with the depth engine's [`tandem_depth::FrameProcessor`] (as
+//! [`tandem_control::perception::SelfRemoval`] does) — on the render threads, in parallel.
+//! Only the ports differ from a deployment; time is the simulated clock.
 
 use std::time::Instant;
 
 use nalgebra::Vector3;
+use tandem_control::perception::{JointHistory, RobotCapsules};
+use tandem_control::runtime::{LatestFrame, LoopEnds, OperatorCommand, RuntimeIo, hand_overs};
 use tandem_control::{
-    CommandStream, Controller, ControllerParams, DepthInput, HeadSample, Perception, StepInput,
+    CommandStream, Controller, ControllerParams, HeadSample, Mode, ParamError, Perception,
     StepOutput, StepStatus,
 };
-use tandem_depth::{Capsule, DepthImage, DistanceEngine, ProcessingParams};
+use tandem_depth::{DepthImage, DistanceEngine, ProcessingParams};
 use tandem_model::{KinematicsData, MAX_DOF, forward_kinematics};
 use tandem_sns::Verdict;
 
@@ -69,6 +81,11 @@ pub struct RunOptions {
 /// How long the joint history is kept \[s\] (frames are processed at their capture time).
 const HISTORY_S: f64 = 2.0;
 
+/// Samples of [`HISTORY_S`] at one per control period.
+fn history_capacity(period: f64) -> usize {
+    (HISTORY_S / period).ceil() as usize + 2
+}
+
 /// A camera's delivery state: frames launched (rendering) and the frame in use.
 struct CameraSlot {
     rate: f64,
@@ -79,6 +96,8 @@ struct CameraSlot {
     pending: std::collections::VecDeque<u64>,
     /// The frame the controller reads (the last delivered).
     current: Option<Frame>,
+    /// Changes with every delivery ([`LatestFrame::version`]).
+    version: u64,
     /// Buffers for the next launches.
     spare: Vec<Frame>,
     /// A frame of the wrong size (fault injection).
@@ -103,6 +122,14 @@ pub struct Simulation {
     guard_braked: bool,
     tracker: HeadTracker,
     head_override: Option<HeadSample>,
+    /// The control loop's ends of the hand-overs: the cycle.
+    ends: LoopEnds,
+    /// The ports' ends: head samples, depth frames, operator commands.
+    io: RuntimeIo,
+    /// The operator's last command (the scenario's menu changes, or [`Simulation::choose`]).
+    command: OperatorCommand,
+    /// Whether a camera delivered since the depth frames were last published.
+    depth_delivered: bool,
     farm: FrameFarm,
     cameras: Vec<CameraSlot>,
     processing_seed: u64,
@@ -114,8 +141,10 @@ pub struct Simulation {
     /// Cycles of the scenario (its duration or the option's).
     steps: usize,
     next_mode: usize,
-    /// Joint positions of past cycles, for the configuration at a frame's capture time.
-    history: std::collections::VecDeque<(f64, [f64; MAX_DOF])>,
+    /// The robot's joint positions of past cycles (its port's state; exact in the simulator),
+    /// for its configuration at a frame's capture time: rendered there, and removed there.
+    history: JointHistory,
+    removal: RobotCapsules,
     render_kin: KinematicsData,
     now_scene: Vec<Solid>,
     last_progress: f64,
@@ -172,6 +201,7 @@ impl Simulation {
                 next_index: 0,
                 pending: Default::default(),
                 current: None,
+                version: 0,
                 spare: (0..buffers).map(|_| Frame::for_camera(i, cam)).collect(),
                 wrong: DepthImage::new(intr.width / 2, intr.height / 2)?,
                 wrong_active: false,
@@ -188,8 +218,19 @@ impl Simulation {
         port.sync(&q0, &vec![0.0; n])?;
         let steps = (duration / period).round() as usize;
         let record = Record::new(scenario, &world, if options.live { 1 } else { steps }, duration);
-        let mut q_hist = [0.0; MAX_DOF];
-        q_hist[..n].copy_from_slice(&q0);
+        let size = farm.cameras().first().map_or((1, 1), |c| {
+            let i = c.intrinsics();
+            (i.width, i.height)
+        });
+        let (ends, io) =
+            hand_overs(&controller, scenario.camera.len(), size).map_err(SimError::Scenario)?;
+        let command = OperatorCommand {
+            seq: 0,
+            mode: controller.requested_mode(),
+            theta_d_deg: controller.params().theta_d_deg,
+        };
+        let mut history = JointHistory::new(n, history_capacity(period));
+        history.push(0.0, &q0);
         Ok(Simulation {
             tracker: HeadTracker::new(&scenario.tracker),
             scenario: scenario.clone(),
@@ -200,6 +241,10 @@ impl Simulation {
             port,
             guard_braked: false,
             head_override: None,
+            ends,
+            io,
+            command,
+            depth_delivered: false,
             farm,
             cameras,
             processing_seed: seed,
@@ -209,7 +254,8 @@ impl Simulation {
             k: 0,
             steps,
             next_mode: 0,
-            history: std::iter::once((0.0, q_hist)).collect(),
+            removal: RobotCapsules::new(&model),
+            history,
             now_scene: Vec::with_capacity(64),
             last_progress: 0.0,
             wall: Instant::now(),
@@ -240,6 +286,8 @@ impl Simulation {
         self.port = CommandStream::new(self.controller.joint_limits(), period)?;
         self.port.sync(&q0, &vec![0.0; q0.len()])?;
         self.steps = (self.steps as f64 * old / period).round() as usize;
+        self.history = JointHistory::new(q0.len(), history_capacity(period));
+        self.history.push(0.0, &q0);
         self.record.period = period;
         if !self.options.live {
             self.record.reserve_steps(self.steps);
@@ -257,9 +305,32 @@ impl Simulation {
         &self.controller
     }
 
-    /// The controller, to change its mode or parameters (e.g. from an operator's menu).
-    pub fn controller_mut(&mut self) -> &mut Controller {
-        &mut self.controller
+    /// The operator's latest choice: the mode and `θ_d` (deg) in force from the next cycle on.
+    pub fn chosen(&self) -> (Mode, f64) {
+        (self.command.mode, self.command.theta_d_deg)
+    }
+
+    /// An operator's choice (e.g. from the menu of the operator interface): the mode and/or
+    /// `θ_d` (deg), handed to the control loop as any operator command is, and applied at the
+    /// next cycle. Returns the mode and `θ_d` that will then be in force; a `θ_d` the
+    /// controller's parameters refuse is an error and nothing is sent.
+    pub fn choose(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<(Mode, f64), ParamError> {
+        if let Some(th) = theta_d_deg {
+            ControllerParams { theta_d_deg: th, ..self.controller.params().clone() }
+                .validate_for(self.controller.model())?;
+        }
+        let c = OperatorCommand {
+            seq: self.command.seq + 1,
+            mode: mode.unwrap_or(self.command.mode),
+            theta_d_deg: theta_d_deg.unwrap_or(self.command.theta_d_deg),
+        };
+        self.command = c;
+        self.io.command.publish(c);
+        Ok((c.mode, c.theta_d_deg))
     }
 
     /// The simulated world.
@@ -271,11 +342,6 @@ impl Simulation {
     /// ([`World::scene`] order).
     pub fn scene(&self) -> &[Solid] {
         &self.now_scene
-    }
-
-    /// The simulated robot's joint positions.
-    pub fn robot_q(&self) -> &[f64] {
-        self.robot.q()
     }
 
     /// The latest delivered depth frame of each camera that has delivered one.
@@ -324,7 +390,7 @@ impl Simulation {
         q[..n].copy_from_slice(pq);
         qd[..n].copy_from_slice(pqd);
         let proposed = self.cycle(&q[..n], &qd[..n])?;
-        let (command, verdict) = self.port.send(Some(&proposed))?;
+        let (command, verdict) = self.port.send(proposed.as_ref())?;
         let command = *command;
         self.guard_braked = matches!(verdict, Verdict::Braked(_));
         self.complete_cycle();
@@ -345,9 +411,14 @@ impl Simulation {
 
     /// One control period against an external robot: `q` and `qd` are its state at
     /// [`Simulation::time`] (measured, or the commanded state of a position-controlled
-    /// robot); returns the command to send. The command is also checked against the bounds
-    /// as the simulated robot would (its violations count in the record).
-    pub fn step_measured(&mut self, q: &[f64], qd: &[f64]) -> Result<StepOutput, SimError> {
+    /// robot); returns the command to send (`None`: the step failed, nothing to send). The
+    /// command is also checked against the bounds as the simulated robot would (its
+    /// violations count in the record).
+    pub fn step_measured(
+        &mut self,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<Option<StepOutput>, SimError> {
         let n = self.world.model.dof();
         if q.len() != n || qd.len() != n {
             return Err(SimError::Robot(crate::robot::RobotError::Length {
@@ -361,7 +432,9 @@ impl Simulation {
             self.robot.resync(q, qd)?;
         }
         let command = self.cycle(q, qd)?;
-        self.robot.command(command.q())?;
+        if let Some(c) = &command {
+            self.robot.command(c.q())?;
+        }
         self.end_cycle();
         Ok(command)
     }
@@ -371,12 +444,7 @@ impl Simulation {
         let period = self.controller.params().period;
         let t = self.time();
         self.record.violations = self.robot.violations();
-        let mut qh = [0.0; MAX_DOF];
-        qh[..n].copy_from_slice(self.robot.q());
-        self.history.push_back((t + period, qh));
-        while self.history.len() > 2 && self.history[1].0 < t - HISTORY_S {
-            self.history.pop_front();
-        }
+        self.history.push(t + period, &self.robot.q()[..n]);
         self.k += 1;
         if let Some(p) = self.options.progress
             && t - self.last_progress >= 1.0
@@ -386,46 +454,46 @@ impl Simulation {
         }
     }
 
-    /// Operator commands, sensors and the controller step of the cycle at [`Self::time`],
-    /// with the robot at `q`, `qd`; records the cycle.
-    fn cycle(&mut self, q: &[f64], qd: &[f64]) -> Result<StepOutput, SimError> {
+    /// Operator commands, sensors and the control loop's cycle at [`Self::time`], with the
+    /// robot at `q`, `qd` (`None`: the step failed); the cycle is recorded later.
+    fn cycle(&mut self, q: &[f64], qd: &[f64]) -> Result<Option<StepOutput>, SimError> {
         self.complete_cycle();
         let t = self.time();
         self.operator_commands(t)?;
         self.head_samples(t);
         self.launch_frames(t)?;
         self.deliver_frames(t)?;
-
-        let mut refs: [&DepthImage; MAX_CAMERAS] = [&*EMPTY_FRAME; MAX_CAMERAS];
-        let mut stamp = f64::INFINITY;
-        for (slot, c) in refs.iter_mut().zip(&self.cameras) {
-            match (&c.current, c.wrong_active) {
-                (_, true) => *slot = &c.wrong,
-                (Some(f), false) => *slot = &f.image,
-                (None, false) => {}
-            }
-            stamp = stamp.min(c.current.as_ref().map_or(f64::NAN, |f| f.capture_time));
+        self.io.head.publish(self.head_override.or(self.tracker.latest().copied()));
+        if std::mem::take(&mut self.depth_delivered) {
+            let cameras = &self.cameras;
+            self.io.depth.publish_with(|d| {
+                d.update_from(cameras.iter().map(|c| LatestFrame {
+                    image: if c.wrong_active {
+                        Some(&c.wrong)
+                    } else {
+                        c.current.as_ref().map(|f| &f.image)
+                    },
+                    version: c.version,
+                    captured: c.current.as_ref().map_or(f64::NAN, |f| f.capture_time),
+                }))
+            });
         }
-        let ncam = self.cameras.len();
-        let depth =
-            (ncam > 0 && stamp.is_finite()).then_some(DepthInput { frames: &refs[..ncam], stamp });
-        let head = self.head_override.as_ref().or(self.tracker.latest());
         let started = Instant::now();
-        let out = *self.controller.step(&StepInput { t, q, qd, head, depth })?;
+        let out = self.ends.cycle(&mut self.controller, t, Some((q, qd)));
+        if out.is_some() {
+            self.ends.publish(&self.controller, false);
+        }
         self.unrecorded = Some((self.k, t, started.elapsed().as_secs_f64()));
         Ok(out)
     }
 
+    /// The scenario's menu changes due by `t`, as operator commands.
     fn operator_commands(&mut self, t: f64) -> Result<(), SimError> {
         while let Some(m) =
             self.scenario.mode_change.get(self.next_mode).filter(|m| m.t <= t + 1e-12)
         {
-            if let Some(mode) = m.mode {
-                self.controller.set_mode(mode, t);
-            }
-            if let Some(th) = m.theta_d_deg {
-                self.controller.set_theta_d(th).map_err(|e| SimError::Scenario(e.to_string()))?;
-            }
+            let (mode, theta) = (m.mode, m.theta_d_deg);
+            self.choose(mode, theta).map_err(|e| SimError::Scenario(e.to_string()))?;
             self.next_mode += 1;
         }
         Ok(())
@@ -480,19 +548,25 @@ impl Simulation {
                     None if self.options.real_time => continue,
                     None => Frame::for_camera(ci, &self.farm.cameras()[ci]),
                 };
-                let qc = interpolate(&self.history, tc, n);
+                // Where the robot was at the capture time: rendered there (the world), and
+                // removed from the frame there (the perception stage, from the same history).
+                let mut qc = [0.0; MAX_DOF];
+                self.history
+                    .at(tc, &mut qc[..n])
+                    .map_err(|e| SimError::Scenario(format!("frame at {tc} s: {e}")))?;
                 forward_kinematics(model, &mut self.render_kin, &qc[..n], &zero[..n])
                     .map_err(|e| SimError::Scenario(format!("kinematics: {e}")))?;
+                let removal = self
+                    .removal
+                    .at(model, &self.history, tc)
+                    .map_err(|e| SimError::Scenario(format!("frame at {tc} s: {e}")))?;
+                frame.robot.clear();
+                frame.robot.extend_from_slice(removal);
                 (frame.index, frame.capture_time) = (index, tc);
                 frame.seed = crate::frames::frame_seed(self.processing_seed, ci, index);
                 self.world.dynamic_scene(tc, &mut frame.scene);
-                frame.robot.clear();
                 for i in 0..model.collision.len() {
-                    let s = shape_solid(&self.render_kin.collision_world(model, i));
-                    if let Solid::Capsule { a, b, radius } = s {
-                        frame.robot.push(Capsule { a, b, radius });
-                    }
-                    frame.scene.push(s);
+                    frame.scene.push(shape_solid(&self.render_kin.collision_world(model, i)));
                 }
                 self.world.scene(tc, &mut frame.world);
                 cam.pending.push_back(index);
@@ -527,6 +601,8 @@ impl Simulation {
                 let cam = &mut self.cameras[ci];
                 cam.pending.pop_front();
                 cam.wrong_active = wrong;
+                cam.version += 1;
+                self.depth_delivered = true;
                 if let Some(old) = cam.current.replace(frame) {
                     cam.spare.push(old);
                 }
@@ -607,32 +683,6 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> Result<Record, SimError
 /// The most cameras a scenario may have (the controller's runtime limit).
 pub const MAX_CAMERAS: usize = tandem_control::runtime::MAX_CAMERAS;
 
-/// Stands in for cameras without a frame yet (never evaluated: no stamp, no depth input).
-static EMPTY_FRAME: std::sync::LazyLock<DepthImage> =
-    std::sync::LazyLock::new(|| DepthImage::new(1, 1).expect("1×1 image"));
-
-/// Joint positions at `t`, linear between the recorded samples (clamped to the ends).
-fn interpolate(
-    history: &std::collections::VecDeque<(f64, [f64; MAX_DOF])>,
-    t: f64,
-    n: usize,
-) -> [f64; MAX_DOF] {
-    let k = history.partition_point(|(ti, _)| *ti <= t);
-    if k == 0 {
-        return history[0].1;
-    }
-    if k == history.len() {
-        return history[k - 1].1;
-    }
-    let ((t0, q0), (t1, q1)) = (&history[k - 1], &history[k]);
-    let s = (t - t0) / (t1 - t0);
-    let mut q = [0.0; MAX_DOF];
-    for j in 0..n {
-        q[j] = q0[j] + (q1[j] - q0[j]) * s;
-    }
-    q
-}
-
 /// Whether world point `p` is what `camera` saw at its pixel in `frame`: the noiseless
 /// render is within 2 cm of its depth (nothing in front) and the processed frame kept a
 /// reading there (not removed as robot or speckle, not shadowed).
@@ -649,4 +699,40 @@ fn visible(camera: &tandem_depth::Camera, frame: &Frame, p: &Vector3<f64>) -> bo
     }
     let truth = frame.truth[v as usize * intr.width as usize + u as usize] as f64;
     (truth - pc.z).abs() < 0.02 && frame.image.get(u as u32, v as u32).is_some_and(f32::is_finite)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::SimCamera;
+    use tandem_control::perception::SelfRemoval;
+
+    /// A frame the simulator delivers is the one `tandem ros` makes of the same raw frame:
+    /// rendered again (same scene, seed, noise table and static scene as the render thread's),
+    /// then cleaned by [`SelfRemoval::process`] with the simulation's joint history at the
+    /// frame's capture time.
+    #[test]
+    fn a_frame_is_cleaned_as_tandem_ros_cleans_it() {
+        let scenario = Scenario::resolve("experiment-1").unwrap();
+        let options = RunOptions { duration_s: Some(2.0), ..RunOptions::default() };
+        let mut sim = Simulation::new(&scenario, &options).unwrap();
+        while sim.time() < 1.5 {
+            sim.step().unwrap();
+        }
+        let frame = sim.cameras[0].current.as_ref().expect("camera 0 has delivered");
+        let spec = &scenario.camera[0];
+        let mut camera = SimCamera::from_spec(spec).unwrap();
+        camera.seed_noise(crate::frames::frame_seed(sim.processing_seed, 0, u64::MAX));
+        camera.set_static(&sim.world.static_solids()).unwrap();
+        let mut raw = DepthImage::for_camera(camera.camera());
+        camera.render(&frame.scene, &mut Rng::new(frame.seed), &mut raw).unwrap();
+        let before = raw.valid_count();
+        let model = sim.world.model.clone();
+        let mut removal =
+            SelfRemoval::new(model, sim.farm.cameras().to_vec(), ProcessingParams::default());
+        removal.process(0, &mut raw, frame.capture_time, &sim.history).unwrap();
+        assert_eq!(raw, frame.image);
+        // The robot was in view: the cleaning removed readings.
+        assert!(raw.valid_count() + 1000 < before, "{} of {before}", raw.valid_count());
+    }
 }

@@ -34,7 +34,7 @@ fn stepping_by_hand_is_the_run_and_an_external_robot_that_follows_is_the_same() 
     let mut q: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
     let mut qd = vec![0.0; n];
     while !ext.finished() {
-        let out = ext.step_measured(&q, &qd).unwrap();
+        let out = ext.step_measured(&q, &qd).unwrap().expect("a command every cycle");
         q.copy_from_slice(out.q());
         qd.copy_from_slice(out.qd());
     }

@@ -71,15 +71,10 @@ impl CycleStep for LinkedSimulation {
                 return None;
             };
             let (scenario, options) = &**what;
-            let (mode, theta, period) = {
-                let c = sim.controller();
-                (c.requested_mode(), c.params().theta_d_deg, c.params().period)
-            };
+            let ((mode, theta), period) = (sim.chosen(), sim.controller().params().period);
             let fresh = Simulation::new(scenario, options).and_then(|mut s| {
                 s.set_period(period)?;
-                s.controller_mut().set_mode(mode, 0.0);
-                s.controller_mut()
-                    .set_theta_d(theta)
+                s.choose(Some(mode), Some(theta))
                     .map_err(|e| SimError::Scenario(e.to_string()))?;
                 Ok(s)
             });
@@ -93,7 +88,7 @@ impl CycleStep for LinkedSimulation {
         }
         let out = sim.step_measured(q, qd);
         drop(sim);
-        out.map_or_else(|e| self.fail(e), Some)
+        out.unwrap_or_else(|e| self.fail(e))
     }
 
     fn after_answer(&mut self) {

@@ -49,23 +49,6 @@ pub struct RobotLink {
     pub values: Vec<(String, String)>,
 }
 
-/// Applies an operator choice to `controller` at time `t` (`θ_d` first: a rejected angle
-/// leaves the mode unchanged too) and returns the state after it.
-pub fn apply_choice(
-    controller: &mut tandem_control::Controller,
-    t: f64,
-    mode: Option<Mode>,
-    theta_d_deg: Option<f64>,
-) -> Result<Applied, String> {
-    if let Some(th) = theta_d_deg {
-        controller.set_theta_d(th).map_err(|e| e.to_string())?;
-    }
-    if let Some(m) = mode {
-        controller.set_mode(m, t);
-    }
-    Ok(Applied { mode: controller.requested_mode(), theta_d_deg: controller.params().theta_d_deg })
-}
-
 /// A controller with its robot and sensors, as the server drives it.
 pub trait Session: Send {
     /// `"simulation"` or `"live"`.

@@ -12,7 +12,7 @@ use tandem_sim::{RunOptions, Scenario, Simulation};
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
 use crate::runtime_session::operator_origin;
-use crate::session::{Session, View, apply_choice};
+use crate::session::{Session, View};
 use crate::state::{WireSolid, depth_risk};
 
 /// The most depth points sent per snapshot (all cameras together).
@@ -54,14 +54,9 @@ impl SimSession {
 
     /// Starts the scenario again, keeping the operator's mode, `θ_d` and head override.
     fn restart(&mut self) -> Result<(), String> {
-        let (mode, theta) = {
-            let c = self.sim.controller();
-            (c.requested_mode(), c.params().theta_d_deg)
-        };
+        let (mode, theta) = self.sim.chosen();
         self.sim = Simulation::new(&self.scenario, &self.options).map_err(|e| e.to_string())?;
-        let c = self.sim.controller_mut();
-        c.set_mode(mode, 0.0);
-        c.set_theta_d(theta).map_err(|e| e.to_string())?;
+        self.sim.choose(Some(mode), Some(theta)).map_err(|e| e.to_string())?;
         // The old sample is stamped on the old clock: in the future now, so rejected until
         // the page's next pose.
         self.sim.set_head_override(self.head);
@@ -103,8 +98,9 @@ impl Session for SimSession {
     }
 
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
-        let t = self.sim.time();
-        apply_choice(self.sim.controller_mut(), t, mode, theta_d_deg)
+        let (mode, theta_d_deg) =
+            self.sim.choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
+        Ok(Applied { mode, theta_d_deg })
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {

@@ -206,9 +206,9 @@ impl Session for FriSession {
     }
 
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
-        let mut sim = lock(&self.sim);
-        let t = sim.time();
-        tandem_web::session::apply_choice(sim.controller_mut(), t, mode, theta_d_deg)
+        let (mode, theta_d_deg) =
+            lock(&self.sim).choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
+        Ok(Applied { mode, theta_d_deg })
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {
