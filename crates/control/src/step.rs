@@ -15,7 +15,7 @@ use tandem_depth::{
 use tandem_model::{JointKind, KinematicsData, MAX_DOF, RobotModel, forward_kinematics};
 use tandem_sns::{
     BoxStatus, FixedProblem, FixedWorkspace, JointBox, JointLimits, MAX_JOINTS, SolverOptions,
-    Status, solve,
+    Status, shape_acceleration_box, solve,
 };
 
 use crate::avoidance::RiskBounds;
@@ -435,15 +435,8 @@ impl Controller {
         }
 
         // The two-level SNS solve (25)–(28).
-        let mut lower = [0.0; MAX_DOF];
-        let mut upper = [0.0; MAX_DOF];
-        let mut brake = [0.0; MAX_DOF];
-        for j in 0..n {
-            (lower[j], upper[j], brake[j]) =
-                (self.boxes[j].lower, self.boxes[j].upper, self.boxes[j].brake);
-        }
         self.problem.clear_tasks();
-        let built = self.problem.set_box(&lower[..n], &upper[..n], Some(&brake[..n])).is_ok()
+        let built = self.problem.set_box_from(&self.boxes[..n]).is_ok()
             && self
                 .problem
                 .push_task(&jp.columns(0, n), p_ddot_r.as_slice(), ee.point.drift.as_slice())
@@ -454,7 +447,9 @@ impl Controller {
         if built && solution.command().iter().all(|x| x.is_finite()) {
             qdd[..n].copy_from_slice(solution.command());
         } else {
-            qdd[..n].copy_from_slice(&brake[..n]);
+            for (a, b) in qdd[..n].iter_mut().zip(&self.boxes[..n]) {
+                *a = b.brake;
+            }
             status |= StepStatus::SOLVER_FALLBACK;
         }
         let sns_status = solution.status();
@@ -501,8 +496,8 @@ impl Controller {
         for j in 0..n {
             d.scale[j] = self.risk.scale(j);
             (d.v_lower[j], d.v_upper[j]) = self.velocity_bounds[j];
-            d.box_lower[j] = lower[j];
-            d.box_upper[j] = upper[j];
+            d.box_lower[j] = self.boxes[j].lower;
+            d.box_upper[j] = self.boxes[j].upper;
         }
         d.q = q;
         d.qd = qd;
@@ -586,20 +581,22 @@ impl Controller {
                 }
             }
         }
+        let (mut lo, mut hi) = ([0.0; MAX_DOF], [0.0; MAX_DOF]);
         for j in 0..n {
-            let (lo, hi) = if depth_ok {
-                self.risk.velocity_bounds(j, self.limits[j].v_max)
-            } else {
-                (0.0, 0.0)
-            };
-            self.velocity_bounds[j] = (lo, hi);
-            self.boxes[j] = tandem_sns::acceleration_box(
-                &self.limits[j],
-                q[j],
-                qd[j],
-                self.params.period,
-                (lo, hi),
-            );
+            if depth_ok {
+                (lo[j], hi[j]) = self.risk.velocity_bounds(j, self.limits[j].v_max);
+            }
+            self.velocity_bounds[j] = (lo[j], hi[j]);
+        }
+        shape_acceleration_box(
+            &self.limits[..n],
+            &q[..n],
+            &qd[..n],
+            self.params.period,
+            Some((&lo[..n], &hi[..n])),
+            &mut self.boxes[..n],
+        );
+        for j in 0..n {
             match self.boxes[j].status {
                 BoxStatus::Ok => {}
                 BoxStatus::Braking | BoxStatus::CollisionConflict => {
@@ -614,16 +611,20 @@ impl Controller {
     /// A braking step from `(q, q̇)`: the hardest deceleration the box allows toward rest.
     fn brake(&mut self, t: f64, q: &[f64; MAX_DOF], qd: &[f64; MAX_DOF], status: StepStatus) {
         let n = self.model.dof();
+        let zero = [0.0; MAX_DOF];
+        let mut boxes =
+            [JointBox { lower: 0.0, upper: 0.0, brake: 0.0, status: BoxStatus::Ok }; MAX_DOF];
+        shape_acceleration_box(
+            &self.limits[..n],
+            &q[..n],
+            &qd[..n],
+            self.params.period,
+            Some((&zero[..n], &zero[..n])),
+            &mut boxes[..n],
+        );
         let mut qdd = [0.0; MAX_DOF];
-        for j in 0..n {
-            let b = tandem_sns::acceleration_box(
-                &self.limits[j],
-                q[j],
-                qd[j],
-                self.params.period,
-                (0.0, 0.0),
-            );
-            qdd[j] = b.brake;
+        for (a, b) in qdd[..n].iter_mut().zip(&boxes[..n]) {
+            *a = b.brake;
         }
         self.integrate(q, qd, &qdd);
         let d = &mut self.diagnostics;

@@ -153,11 +153,6 @@ impl KinematicsData {
         iso(&self.chain.body_rotation[b], &self.chain.body_position[b])
     }
 
-    /// World rotation and position of body `b`.
-    pub fn body_rotation_position(&self, b: BodyId) -> (&Matrix3<f64>, &Vector3<f64>) {
-        (&self.chain.body_rotation[b], &self.chain.body_position[b])
-    }
-
     /// World axis of joint `j` (0-based): the angular Jacobian column of a revolute joint.
     pub fn joint_axis(&self, j: usize) -> Vector3<f64> {
         self.chain.joint_axis[j]
@@ -178,18 +173,6 @@ impl KinematicsData {
     pub fn collision_world(&self, model: &RobotModel, i: usize) -> Shape {
         let c = &model.collision[i];
         c.shape.transformed(&self.body_pose(c.body))
-    }
-
-    /// Kinematics of a point fixed to body `body` at `offset` (body frame), written to `out`.
-    pub fn point_on_body(
-        &self,
-        body: BodyId,
-        offset: &Vector3<f64>,
-        model: &RobotModel,
-        out: &mut PointKinematics,
-    ) {
-        let p = self.chain.body_position[body] + self.chain.body_rotation[body] * offset;
-        self.chain.rigid_point(body, p, model, out);
     }
 
     /// Kinematics of frame `frame` (index into `model.frames`) with its origin moved by `offset`

@@ -344,12 +344,15 @@ impl Simulation {
         &self.now_scene
     }
 
-    /// The latest delivered depth frame of each camera that has delivered one.
-    pub fn depth_frames(&self) -> impl Iterator<Item = (&tandem_depth::Camera, &DepthImage)> {
-        self.cameras
-            .iter()
-            .zip(self.farm.cameras())
-            .filter_map(|(slot, cam)| slot.current.as_ref().map(|f| (cam, &f.image)))
+    /// The calibrated cameras (scenario order).
+    pub fn cameras(&self) -> &[tandem_depth::Camera] {
+        self.farm.cameras()
+    }
+
+    /// The latest delivered depth frame of each camera (scenario order; `None` before its
+    /// first).
+    pub fn depth_frames(&self) -> impl Iterator<Item = Option<&DepthImage>> {
+        self.cameras.iter().map(|slot| slot.current.as_ref().map(|f| &f.image))
     }
 
     /// Replaces the simulated head tracker's samples by `head` (e.g. a headset's own pose,

@@ -187,11 +187,6 @@ where
         self.n
     }
 
-    /// Number of tasks currently in the stack.
-    pub fn task_count(&self) -> usize {
-        self.k
-    }
-
     /// Largest task dimension this problem can hold.
     pub fn max_task_dim(&self) -> usize {
         self.m_cap.value()

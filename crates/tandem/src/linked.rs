@@ -1,15 +1,20 @@
 //! The simulator's world on an FRI link: a [`Simulation`] stepped once per command packet with
 //! the KRC's state (the simulated robot's place taken by `tandem krc-sim` or a real KRC), for
-//! `tandem run --fri-listen` and `tandem serve --fri-listen`. The simulation sits behind a
-//! mutex so that an operator interface can read it and change its mode between cycles.
+//! `tandem run --fri-listen` and `tandem serve --fri-listen`. The link's thread owns the
+//! simulation and never waits for anyone: an operator interface reaches it through lock-free
+//! hand-overs ([`SimPorts`]) — its menu choices and head poses in, the simulated clock and
+//! snapshots of the world out (taken after the cycle's answer has left, when asked for).
 
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
-use tandem_control::StepOutput;
+use tandem_control::handover::{Reader, Writer, handover};
+use tandem_control::{HeadSample, Mode, StepOutput};
 use tandem_fri::controller::CycleStep;
 use tandem_fri::{JOINTS, RunnerHandle};
 use tandem_model::RobotModel;
 use tandem_sim::{RunOptions, Scenario, SimError, Simulation};
+use tandem_web::sim_session::SimSnapshot;
 
 /// What happens when the scenario ends.
 pub enum AtEnd {
@@ -19,33 +24,113 @@ pub enum AtEnd {
     Restart(Box<(Scenario, RunOptions)>),
 }
 
+/// An operator's menu choice for the simulation on the link, numbered so that each is applied
+/// once.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Choice {
+    /// Increases with every choice (0: none yet).
+    pub seq: u64,
+    /// The mode, if chosen.
+    pub mode: Option<Mode>,
+    /// `θ_d` (deg), if chosen.
+    pub theta_d_deg: Option<f64>,
+}
+
+/// The other threads' ends of a linked simulation.
+pub struct SimPorts {
+    /// Menu choices, applied at the next cycle.
+    pub choices: Writer<Choice>,
+    /// A head pose that replaces the simulated tracker's (`None`: the tracker's).
+    pub head: Writer<Option<HeadSample>>,
+    /// Snapshots of the world, one after each request ([`SimPorts::request_snapshot`]).
+    pub snapshot: Reader<SimSnapshot>,
+    wanted: Arc<AtomicBool>,
+    clock: Arc<AtomicU64>,
+}
+
+impl SimPorts {
+    /// Asks the link's thread for a snapshot after its next cycle.
+    pub fn request_snapshot(&self) {
+        self.wanted.store(true, Ordering::Relaxed);
+    }
+
+    /// The simulated time of the next cycle (s): the clock head poses are stamped on.
+    pub fn now(&self) -> f64 {
+        f64::from_bits(self.clock.load(Ordering::Relaxed))
+    }
+}
+
 /// A simulation as the FRI link's [`CycleStep`].
 pub struct LinkedSimulation {
-    sim: Arc<Mutex<Simulation>>,
+    sim: Simulation,
     model: RobotModel,
     runner: RunnerHandle,
     at_end: AtEnd,
+    choices: Reader<Choice>,
+    applied: u64,
+    head: Reader<Option<HeadSample>>,
+    snapshot: Writer<SimSnapshot>,
+    wanted: Arc<AtomicBool>,
+    clock: Arc<AtomicU64>,
     /// The error that ended the run, if one did.
     pub error: Option<SimError>,
 }
 
-/// Locks `sim`, also after a panic elsewhere (the simulation stays usable: each cycle is
-/// self-contained).
-pub fn lock(sim: &Mutex<Simulation>) -> MutexGuard<'_, Simulation> {
-    sim.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 impl LinkedSimulation {
-    /// `sim` driven through the link of `runner`.
-    pub fn new(sim: Arc<Mutex<Simulation>>, runner: RunnerHandle, at_end: AtEnd) -> Self {
-        let model = lock(&sim).controller().model().clone();
-        LinkedSimulation { sim, model, runner, at_end, error: None }
+    /// `sim` driven through the link of `runner`, and the other threads' ends.
+    pub fn new(sim: Simulation, runner: RunnerHandle, at_end: AtEnd) -> (Self, SimPorts) {
+        let model = sim.controller().model().clone();
+        let (choices_w, choices) = handover(Choice::default());
+        let (head_w, head) = handover(None);
+        let (snapshot, snapshot_r) = handover(SimSnapshot::of(&sim));
+        let wanted = Arc::new(AtomicBool::new(false));
+        let clock = Arc::new(AtomicU64::new(sim.time().to_bits()));
+        let ports = SimPorts {
+            choices: choices_w,
+            head: head_w,
+            snapshot: snapshot_r,
+            wanted: wanted.clone(),
+            clock: clock.clone(),
+        };
+        let linked = LinkedSimulation {
+            sim,
+            model,
+            runner,
+            at_end,
+            choices,
+            applied: 0,
+            head,
+            snapshot,
+            wanted,
+            clock,
+            error: None,
+        };
+        (linked, ports)
+    }
+
+    /// The simulation (to finish its record once the link has stopped).
+    pub fn into_simulation(self) -> Simulation {
+        self.sim
     }
 
     fn fail(&mut self, e: SimError) -> Option<StepOutput> {
         self.error = Some(e);
         self.runner.stop();
         None
+    }
+
+    /// Starts the scenario again with the operator's choices (a live session's end).
+    fn restart(&mut self) -> Result<(), SimError> {
+        let AtEnd::Restart(what) = &self.at_end else {
+            return Ok(());
+        };
+        let (scenario, options) = &**what;
+        let ((mode, theta), period) = (self.sim.chosen(), self.sim.controller().params().period);
+        let mut fresh = Simulation::new(scenario, options)?;
+        fresh.set_period(period)?;
+        fresh.choose(Some(mode), Some(theta)).map_err(|e| SimError::Scenario(e.to_string()))?;
+        self.sim = fresh;
+        Ok(())
     }
 }
 
@@ -55,44 +140,42 @@ impl CycleStep for LinkedSimulation {
     }
 
     fn follow_cycle(&mut self, cycle: f64) -> bool {
-        let mut sim = lock(&self.sim);
-        (sim.controller().params().period - cycle).abs() < 1e-6 || sim.set_period(cycle).is_ok()
+        (self.sim.controller().params().period - cycle).abs() < 1e-6
+            || self.sim.set_period(cycle).is_ok()
     }
 
     fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
         if self.error.is_some() {
             return None;
         }
-        let mut sim = lock(&self.sim);
-        if sim.finished() {
-            let AtEnd::Restart(what) = &self.at_end else {
-                drop(sim);
+        if self.sim.finished() {
+            if matches!(self.at_end, AtEnd::Stop) {
                 self.runner.stop();
                 return None;
-            };
-            let (scenario, options) = &**what;
-            let ((mode, theta), period) = (sim.chosen(), sim.controller().params().period);
-            let fresh = Simulation::new(scenario, options).and_then(|mut s| {
-                s.set_period(period)?;
-                s.choose(Some(mode), Some(theta))
-                    .map_err(|e| SimError::Scenario(e.to_string()))?;
-                Ok(s)
-            });
-            match fresh {
-                Ok(s) => *sim = s,
-                Err(e) => {
-                    drop(sim);
-                    return self.fail(e);
-                }
+            }
+            if let Err(e) = self.restart() {
+                return self.fail(e);
             }
         }
-        let out = sim.step_measured(q, qd);
-        drop(sim);
+        let (choice, fresh) = self.choices.latest();
+        if fresh && choice.seq != self.applied {
+            self.applied = choice.seq;
+            // Checked by the sender against the same parameters; a refused θ_d changes nothing.
+            let _ = self.sim.choose(choice.mode, choice.theta_d_deg);
+        }
+        self.sim.set_head_override(*self.head.latest().0);
+        let out = self.sim.step_measured(q, qd);
+        self.clock.store(self.sim.time().to_bits(), Ordering::Relaxed);
         out.unwrap_or_else(|e| self.fail(e))
     }
 
     fn after_answer(&mut self) {
-        // Ground truth and the row of the cycle, once its command is on its way.
-        lock(&self.sim).complete_cycle();
+        // Ground truth and the row of the cycle, once its command is on its way; then the
+        // snapshot the page asked for.
+        self.sim.complete_cycle();
+        if self.wanted.swap(false, Ordering::Relaxed) {
+            let sim = &self.sim;
+            self.snapshot.publish_with(|s| s.fill(sim));
+        }
     }
 }

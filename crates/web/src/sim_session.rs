@@ -5,7 +5,9 @@
 
 use nalgebra::Vector3;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
+use tandem_depth::{Camera, DepthImage};
 use tandem_model::RobotModel;
+use tandem_sim::geometry::Solid;
 use tandem_sim::world::BODY_PARTS;
 use tandem_sim::{RunOptions, Scenario, Simulation};
 
@@ -33,6 +35,7 @@ pub struct SimSession {
     misses: u64,
     head: Option<HeadSample>,
     points: Vec<Vector3<f64>>,
+    snapshot: SimSnapshot,
 }
 
 impl SimSession {
@@ -41,6 +44,7 @@ impl SimSession {
         let options = RunOptions { live: true, ..RunOptions::default() };
         let sim = Simulation::new(scenario, &options).map_err(|e| e.to_string())?;
         Ok(SimSession {
+            snapshot: SimSnapshot::of(&sim),
             model: sim.world().model.clone(),
             scenario: scenario.clone(),
             options,
@@ -113,7 +117,9 @@ impl Session for SimSession {
     }
 
     fn view(&mut self, out: &mut View) {
-        simulation_view(&self.sim, &self.model, &mut self.points, out);
+        self.snapshot.fill(&self.sim);
+        let params = self.sim.controller().params();
+        simulation_view(&self.snapshot, &self.model, params, &mut self.points, out);
         out.deadline_misses = self.misses;
     }
 
@@ -122,26 +128,93 @@ impl Session for SimSession {
     }
 }
 
+/// What the page shows of a simulation, copied out of it: a session that steps the simulation
+/// itself fills one before each view; one whose simulation is stepped on another thread (an FRI
+/// link's) receives them through a hand-over, so that the page never holds the simulation.
+/// Filling it again does not allocate once the frames have their size.
+#[derive(Clone)]
+pub struct SimSnapshot {
+    /// Simulated time of the last cycle (s).
+    pub t: f64,
+    /// The control period (s).
+    pub period: f64,
+    /// `θ_d` in force (deg).
+    pub theta_d_deg: f64,
+    /// The last cycle's diagnostics.
+    pub diagnostics: Diagnostics,
+    /// The world's solids at the last cycle ([`Simulation::scene`]).
+    pub scene: Vec<Solid>,
+    /// How many of them are obstacles (after the body's parts).
+    pub obstacles: usize,
+    /// The cameras (fixed for a simulation).
+    pub cameras: Vec<Camera>,
+    /// The latest frame of each camera, and whether it has delivered one.
+    pub frames: Vec<(DepthImage, bool)>,
+}
+
+impl SimSnapshot {
+    /// A snapshot of `sim` now.
+    pub fn of(sim: &Simulation) -> SimSnapshot {
+        let cameras = sim.cameras().to_vec();
+        let frames = cameras.iter().map(|c| (DepthImage::for_camera(c), false)).collect();
+        let mut s = SimSnapshot {
+            t: 0.0,
+            period: 0.0,
+            theta_d_deg: 0.0,
+            diagnostics: Diagnostics::default(),
+            scene: Vec::with_capacity(64),
+            obstacles: 0,
+            cameras,
+            frames,
+        };
+        s.fill(sim);
+        s
+    }
+
+    /// Copies `sim`'s state into this snapshot (of the same simulation's cameras).
+    pub fn fill(&mut self, sim: &Simulation) {
+        let c = sim.controller();
+        self.t = sim.time();
+        self.period = c.params().period;
+        self.theta_d_deg = c.params().theta_d_deg;
+        self.diagnostics = *c.diagnostics();
+        self.scene.clear();
+        self.scene.extend_from_slice(sim.scene());
+        self.obstacles = sim.world().obstacles.len();
+        for ((image, delivered), latest) in self.frames.iter_mut().zip(sim.depth_frames()) {
+            *delivered = latest.is_some();
+            if let Some(l) = latest {
+                image.clone_from(l);
+            }
+        }
+    }
+}
+
 /// What the page shows of a simulation besides the diagnostics: the operator's body, the
 /// obstacles and the depth points of every camera, decimated to about [`MAX_DEPTH_POINTS`]
-/// and coloured by risk. `points` is scratch space.
+/// and coloured by risk, from a snapshot of it (`params`: the controller's). `points` is
+/// scratch space.
 pub fn simulation_view(
-    sim: &Simulation,
+    snapshot: &SimSnapshot,
     model: &RobotModel,
+    params: &ControllerParams,
     points: &mut Vec<Vector3<f64>>,
     out: &mut View,
 ) {
-    let scene = sim.scene();
+    let scene = &snapshot.scene;
     let parts = BODY_PARTS.min(scene.len());
-    let obstacles = sim.world().obstacles.len().min(scene.len() - parts);
+    let obstacles = snapshot.obstacles.min(scene.len() - parts);
     out.operator.clear();
     out.operator.extend(scene[..parts].iter().map(WireSolid::from_solid));
     out.obstacles.clear();
     out.obstacles.extend(scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
     points.clear();
-    let pixels: usize = sim.depth_frames().map(|(_, im)| im.valid_count()).sum();
+    let delivered = || {
+        snapshot.cameras.iter().zip(&snapshot.frames).filter(|(_, (_, d))| *d).map(|(c, (im, _))| (c, im))
+    };
+    let pixels: usize = delivered().map(|(_, im)| im.valid_count()).sum();
     let stride = ((pixels as f64 / MAX_DEPTH_POINTS as f64).sqrt().ceil() as u32).max(1);
-    for (cam, image) in sim.depth_frames() {
+    for (cam, image) in delivered() {
         let intr = cam.intrinsics();
         for v in (0..image.height()).step_by(stride as usize) {
             for u in (0..image.width()).step_by(stride as usize) {
@@ -153,7 +226,5 @@ pub fn simulation_view(
         }
     }
     out.depth_points.clear();
-    let diag = sim.controller().diagnostics();
-    let params = sim.controller().params();
-    depth_risk(points.iter().copied(), diag, model, params, &mut out.depth_points);
+    depth_risk(points.iter().copied(), &snapshot.diagnostics, model, params, &mut out.depth_points);
 }

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::OnceLock;
 
 use indicatif::ProgressBar;
 
@@ -182,12 +182,12 @@ fn run_through_fri(
     let sim = Simulation::new(scenario, options).context("simulation")?;
     let config = LinkConfig::for_model(sim.controller().model(), fri.stale_cycles)
         .map_err(anyhow::Error::msg)?;
-    let sim = Arc::new(Mutex::new(sim));
     let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
     let listen = fri.listen;
     let mut runner = Runner::bind(listen, link)
         .with_context(|| format!("binding {listen} for the KRC's packets"))?;
-    let world = LinkedSimulation::new(sim.clone(), runner.handle(), AtEnd::Stop);
+    // Nobody else drives this run: the simulation's other ends stay unused.
+    let (world, _ports) = LinkedSimulation::new(sim, runner.handle(), AtEnd::Stop);
     let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
     tracing::info!("tandem run: waiting for the KRC's packets on {}", runner.local_addr()?);
     let (handle, timeout, live) = (runner.handle(), fri.timeout, fri.live_status);
@@ -253,8 +253,5 @@ fn run_through_fri(
         controller_resyncs: stats.resyncs,
         controller_failed_steps: stats.failed_steps,
     };
-    drop(world);
-    let sim = Arc::into_inner(sim).context("the simulation is still shared")?;
-    let sim = sim.into_inner().unwrap_or_else(|e| e.into_inner());
-    Ok((sim.finish(), report, ended_early))
+    Ok((world.into_simulation().finish(), report, ended_early))
 }

@@ -4,7 +4,6 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
@@ -18,7 +17,7 @@ use tandem_web::session::RobotLink;
 use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, Tls, TlsSource, View};
 
 use crate::cycle_thread::CycleThread;
-use crate::linked::{AtEnd, LinkedSimulation, lock};
+use crate::linked::{AtEnd, Choice, LinkedSimulation, SimPorts};
 
 /// Arguments of `tandem serve`.
 #[derive(clap::Args)]
@@ -123,17 +122,23 @@ fn tls_source(args: &Args) -> TlsSource {
     }
 }
 
-/// The simulated world with the robot on an FRI link: the link's thread steps the simulation
-/// once per command packet; the page reads it between cycles and shows the link's status.
+/// The simulated world with the robot on an FRI link: the link's thread owns and steps the
+/// simulation once per command packet; the page reaches it through its hand-overs only
+/// ([`SimPorts`]: choices and head poses in, the clock and snapshots out), so the link never
+/// waits for the page.
 struct FriSession {
-    sim: Arc<Mutex<Simulation>>,
+    ports: SimPorts,
     model: RobotModel,
+    /// The controller's parameters as the page last set them (`θ_d`; the period from the
+    /// snapshots).
+    params: ControllerParams,
     scenario: Scenario,
     handle: RunnerHandle,
     link: Option<LinkThread<LinkedSimulation>>,
     ended: Option<String>,
     last: LinkStats,
     points: Vec<Vector3<f64>>,
+    choices: u64,
 }
 
 impl FriSession {
@@ -147,26 +152,31 @@ impl FriSession {
             RunOptions { live: true, real_time: true, loop_cpu: cpu, ..RunOptions::default() };
         let sim = Simulation::new(scenario, &options).context("simulation")?;
         let model = sim.controller().model().clone();
-        let sim = Arc::new(Mutex::new(sim));
+        let params = sim.controller().params().clone();
         let at_end = AtEnd::Restart(Box::new((scenario.clone(), options)));
-        let shared = sim.clone();
         let scheduling = cycle_thread.scheduling(cpu);
-        let link = LinkThread::start(&model, listen, 3, scheduling, move |handle| {
-            LinkedSimulation::new(shared, handle, at_end)
+        let mut ports = None;
+        let link = LinkThread::start(&model, listen, 3, scheduling, |handle| {
+            let (linked, p) = LinkedSimulation::new(sim, handle, at_end);
+            ports = Some(p);
+            linked
         })
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("the FRI link on {listen}"))?;
+        let ports = ports.context("the link made no simulation")?;
         tracing::info!("tandem serve: waiting for the KRC's packets on {}", link.local_addr());
         tracing::info!("tandem serve: link thread {}", scheduling.describe());
         Ok(FriSession {
-            sim,
+            ports,
             model,
+            params,
             scenario: scenario.clone(),
             handle: link.handle().clone(),
             link: Some(link),
             ended: None,
             last: LinkStats::default(),
             points: Vec::new(),
+            choices: 0,
         })
     }
 }
@@ -181,11 +191,11 @@ impl Session for FriSession {
     }
 
     fn params(&self) -> ControllerParams {
-        lock(&self.sim).controller().params().clone()
+        self.params.clone()
     }
 
     fn now(&self) -> f64 {
-        lock(&self.sim).time()
+        self.ports.now()
     }
 
     fn advance(&mut self, _dt: f64) -> Result<(), String> {
@@ -206,23 +216,35 @@ impl Session for FriSession {
     }
 
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
-        let (mode, theta_d_deg) =
-            lock(&self.sim).choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
-        Ok(Applied { mode, theta_d_deg })
+        let mut next = self.params.clone();
+        if let Some(th) = theta_d_deg {
+            next.theta_d_deg = th;
+            next.validate_for(&self.model).map_err(|e| e.to_string())?;
+        }
+        let mode = mode.unwrap_or(self.ports.snapshot.latest().0.diagnostics.requested_mode);
+        self.choices += 1;
+        self.ports.choices.publish(Choice { seq: self.choices, mode: Some(mode), theta_d_deg });
+        self.params = next;
+        Ok(Applied { mode, theta_d_deg: self.params.theta_d_deg })
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {
-        lock(&self.sim).set_head_override(head);
+        self.ports.head.publish(head);
     }
 
     fn diagnostics(&mut self) -> Diagnostics {
-        *lock(&self.sim).controller().diagnostics()
+        self.ports.request_snapshot();
+        let snapshot = self.ports.snapshot.latest().0;
+        self.params.period = snapshot.period;
+        snapshot.diagnostics
     }
 
     fn view(&mut self, out: &mut View) {
+        let snapshot = self.ports.snapshot.latest().0;
         tandem_web::sim_session::simulation_view(
-            &lock(&self.sim),
+            snapshot,
             &self.model,
+            &self.params,
             &mut self.points,
             out,
         );
