@@ -124,7 +124,10 @@ impl RobotCapsules {
     /// Buffers for `model`.
     pub fn new(model: &RobotModel) -> Self {
         let zero = Capsule { a: Default::default(), b: Default::default(), radius: 0.0 };
-        RobotCapsules { kin: KinematicsData::new(model), capsules: vec![zero; model.collision.len()] }
+        RobotCapsules {
+            kin: KinematicsData::new(model),
+            capsules: vec![zero; model.collision.len()],
+        }
     }
 
     /// The capsules of `model` at its configuration at `stamp` per `history`.

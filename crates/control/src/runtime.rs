@@ -163,12 +163,11 @@ pub fn hand_overs(
     }
     let blank = DepthImage::new(width, height).map_err(|e| e.to_string())?;
     let (head_w, head_r) = handover(None);
-    let (depth_w, depth_r) =
-        handover(DepthFrames {
-            frames: vec![blank; cameras],
-            versions: vec![0; cameras],
-            stamp: f64::NAN,
-        });
+    let (depth_w, depth_r) = handover(DepthFrames {
+        frames: vec![blank; cameras],
+        versions: vec![0; cameras],
+        stamp: f64::NAN,
+    });
     let initial = OperatorCommand {
         seq: 0,
         mode: controller.requested_mode(),

@@ -417,11 +417,7 @@ impl Simulation {
     /// robot); returns the command to send (`None`: the step failed, nothing to send). The
     /// command is also checked against the bounds as the simulated robot would (its
     /// violations count in the record).
-    pub fn step_measured(
-        &mut self,
-        q: &[f64],
-        qd: &[f64],
-    ) -> Result<Option<StepOutput>, SimError> {
+    pub fn step_measured(&mut self, q: &[f64], qd: &[f64]) -> Result<Option<StepOutput>, SimError> {
         let n = self.world.model.dof();
         if q.len() != n || qd.len() != n {
             return Err(SimError::Robot(crate::robot::RobotError::Length {

@@ -102,8 +102,7 @@ impl Session for SimSession {
     }
 
     fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
-        let (mode, theta_d_deg) =
-            self.sim.choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
+        let (mode, theta_d_deg) = self.sim.choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
         Ok(Applied { mode, theta_d_deg })
     }
 
@@ -210,7 +209,12 @@ pub fn simulation_view(
     out.obstacles.extend(scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
     points.clear();
     let delivered = || {
-        snapshot.cameras.iter().zip(&snapshot.frames).filter(|(_, (_, d))| *d).map(|(c, (im, _))| (c, im))
+        snapshot
+            .cameras
+            .iter()
+            .zip(&snapshot.frames)
+            .filter(|(_, (_, d))| *d)
+            .map(|(c, (im, _))| (c, im))
     };
     let pixels: usize = delivered().map(|(_, im)| im.valid_count()).sum();
     let stride = ((pixels as f64 / MAX_DEPTH_POINTS as f64).sqrt().ceil() as u32).max(1);

@@ -4,7 +4,6 @@
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
-
 use anyhow::Context;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
 use tandem_fri::controller::LinkThread;
