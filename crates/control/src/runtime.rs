@@ -13,7 +13,9 @@ use tandem_model::MAX_DOF;
 use tandem_rt::Scheduling;
 
 use crate::handover::{Reader, Writer, handover};
-use crate::{Controller, DepthInput, Diagnostics, HeadSample, Mode, StepInput, StepOutput};
+use crate::{
+    Controller, ControllerParams, DepthInput, Diagnostics, HeadSample, Mode, StepInput, StepOutput,
+};
 
 /// The robot as the runtime sees it: the state to step from in, joint command out.
 pub trait RobotPort: Send {
@@ -253,6 +255,71 @@ impl LoopEnds {
             d.status |= crate::StepStatus::GUARD_BRAKED;
         }
         self.diagnostics.publish(d);
+    }
+}
+
+/// The controller on the wall clock, with its live inputs — head samples, depth frames and
+/// operator commands — arriving from other threads through the control loop's hand-overs
+/// ([`hand_overs`]), paced by whatever calls [`PacedController::step`] instead of a timer: a
+/// robot's own cycle, e.g. an FRI link stepping once per measurement packet (`tandem ros` with
+/// `[fri]`, whose subscribers feed the inputs; `tandem fri`, where nobody does: no head, so stop
+/// mode, the arm held). The same cycle as the timed [`Runtime`]'s.
+pub struct PacedController {
+    controller: Controller,
+    ends: LoopEnds,
+}
+
+impl PacedController {
+    /// `controller` with `cameras` depth frames of `size` each to come; the other threads'
+    /// ends of the hand-overs. The clock starts now.
+    pub fn new(
+        controller: Controller,
+        cameras: usize,
+        size: (u32, u32),
+    ) -> Result<(PacedController, RuntimeIo), String> {
+        let (ends, io) = hand_overs(&controller, cameras, size)?;
+        Ok((PacedController { controller, ends }, io))
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// Live figures of the loop (a deadline miss: a step longer than the period).
+    pub fn stats(&self) -> Arc<RuntimeStats> {
+        self.ends.stats.clone()
+    }
+
+    /// Seconds on the clock of the hand-overs' time stamps.
+    pub fn now(&self) -> f64 {
+        self.ends.now()
+    }
+
+    /// Adopts the robot's cycle time (s) as the control period; `false` when the controller
+    /// refuses it.
+    pub fn follow_cycle(&mut self, cycle: f64) -> bool {
+        if (self.controller.params().period - cycle).abs() < 1e-6 {
+            return true;
+        }
+        let params = ControllerParams { period: cycle, ..self.controller.params().clone() };
+        self.controller.set_params(params).is_ok()
+    }
+
+    /// One cycle at the robot state `q`, `qd` (now on the hand-overs' clock): the command, or
+    /// `None` when the step failed. The robot's guard acts after this returns and counts its
+    /// own interventions.
+    pub fn step(&mut self, q: &[f64], qd: &[f64]) -> Option<StepOutput> {
+        let began = Instant::now();
+        let t = self.ends.now();
+        let out = self.ends.cycle(&mut self.controller, t, Some((q, qd)));
+        if out.is_some() {
+            self.ends.publish(&self.controller, false);
+        }
+        if began.elapsed().as_secs_f64() > self.controller.params().period {
+            self.ends.stats.deadline_misses.fetch_add(1, Ordering::Relaxed);
+        }
+        out
     }
 }
 

@@ -5,13 +5,15 @@
 //! - [`link`]: the remote side's state machine and safety rules, driving a
 //!   [`JointCommandSource`] (the controller);
 //! - [`runner`]: the link on a UDP socket;
+//! - [`cycle`]: anything stepped once per cycle (the controller, a simulated world) as the
+//!   link's command source, and the link on its own thread;
 //! - [`krc`]: a simulated KRC with fault injection, to test a link against;
 //! - [`sources`]: a simple real command source (a slow sinusoid) for demos and tests;
 //! - [`stats`]: allocation-free latency statistics.
 //!
 //! See `docs/fri.md`.
 
-pub mod controller;
+pub mod cycle;
 pub mod krc;
 pub mod link;
 pub mod packet;

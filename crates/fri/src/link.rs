@@ -69,20 +69,21 @@ impl LinkConfig {
         }
     }
 
-    /// The position, velocity and acceleration limits of a robot description (7 joints),
-    /// timeout `stale_cycles`.
-    pub fn for_model(model: &tandem_model::RobotModel, stale_cycles: u32) -> Result<Self, String> {
-        if model.dof() != JOINTS {
-            return Err(format!("FRI drives 7 joints; the robot has {}", model.dof()));
+    /// The bounds of a 7-joint robot, joint by joint (e.g. a controller's
+    /// `joint_limits()`), timeout `stale_cycles`; checked ([`LinkConfig::validate`]).
+    pub fn from_limits(limits: &[JointLimits], stale_cycles: u32) -> Result<Self, ConfigError> {
+        if limits.len() != JOINTS {
+            return Err(ConfigError::Joints { got: limits.len() });
         }
-        let joints = &model.joints;
-        Ok(Self {
-            q_min: std::array::from_fn(|j| joints[j].limits.lower),
-            q_max: std::array::from_fn(|j| joints[j].limits.upper),
-            v_max: std::array::from_fn(|j| joints[j].limits.velocity),
-            a_max: std::array::from_fn(|j| joints[j].limits.acceleration),
+        let config = Self {
+            q_min: std::array::from_fn(|j| limits[j].q_min),
+            q_max: std::array::from_fn(|j| limits[j].q_max),
+            v_max: std::array::from_fn(|j| limits[j].v_max),
+            a_max: std::array::from_fn(|j| limits[j].a_max),
             stale_cycles,
-        })
+        };
+        config.validate()?;
+        Ok(config)
     }
 
     /// Checks every bound: finite, `q_min < q_max`, `v_max > 0`, `a_max > 0`,
@@ -131,6 +132,12 @@ pub enum ConfigError {
     /// The measurement timeout is zero cycles.
     #[error("stale_cycles must be at least 1")]
     StaleCycles,
+    /// The robot does not have the 7 joints FRI drives.
+    #[error("FRI drives 7 joints; the robot has {got}")]
+    Joints {
+        /// The robot's joints.
+        got: usize,
+    },
 }
 
 /// Where the link's state machine is (see the module doc).

@@ -374,6 +374,30 @@ fn invalid_link_configurations_are_rejected() {
     assert_eq!(Link::new(c).unwrap_err(), ConfigError::StaleCycles);
 }
 
+/// A robot's joint bounds become the link's; FRI drives 7 joints, and the bounds are checked.
+#[test]
+fn link_bounds_come_from_a_seven_joint_robots_limits() {
+    use tandem_fri::ConfigError;
+    use tandem_sns::JointLimits;
+    let lwr4 = LinkConfig::lwr4();
+    let limits: Vec<JointLimits> = (0..JOINTS)
+        .map(|j| JointLimits {
+            q_min: lwr4.q_min[j],
+            q_max: lwr4.q_max[j],
+            v_max: lwr4.v_max[j],
+            a_max: lwr4.a_max[j],
+        })
+        .collect();
+    assert_eq!(LinkConfig::from_limits(&limits, 3).unwrap(), lwr4);
+    assert_eq!(LinkConfig::from_limits(&limits[..2], 3).unwrap_err(), ConfigError::Joints { got: 2 });
+    let mut bad = limits.clone();
+    bad[5].v_max = f64::INFINITY;
+    assert_eq!(
+        LinkConfig::from_limits(&bad, 3).unwrap_err(),
+        ConfigError::VelocityBound { joint: 5 }
+    );
+}
+
 #[test]
 fn latency_records_count_overruns_of_the_cycle() {
     let mut r = Rig::new();

@@ -12,6 +12,7 @@
 
 pub mod config;
 pub mod convert;
+pub mod fri_step;
 pub mod msg;
 pub mod node;
 pub mod port;
@@ -19,6 +20,7 @@ pub mod publish;
 pub mod status;
 
 pub use config::{Network, RosConfig};
+pub use fri_step::PacedStep;
 pub use node::{NodeError, RosNode, Summary};
 pub use port::{PortLimits, RosRobot};
 pub use publish::{ExtraStatus, FriLinkStatus, Level, RobotPortStatus, StatusSource};

@@ -26,12 +26,15 @@ use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use tandem_control::handover::{Reader, Writer, handover};
 use tandem_control::perception::{JointHistory, SelfRemoval};
 use tandem_control::runtime::{
-    DepthFrames, LatestFrame, OperatorCommand, Runtime, RuntimeIo, RuntimeStats, set_stamp,
+    DepthFrames, LatestFrame, OperatorCommand, PacedController, Runtime, RuntimeIo, RuntimeStats,
+    set_stamp,
 };
 use tandem_control::{Controller, ControllerParams, Diagnostics, Perception, StepOutput};
 use tandem_depth::{Camera, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_fri::JOINTS;
-use tandem_fri::controller::{CycleStep, LinkThread, LiveController};
+use tandem_fri::cycle::{CycleStep, JointTarget, LinkThread};
+use crate::fri_step::PacedStep;
+use tandem_fri::LinkConfig;
 use tandem_model::{KinematicsData, RobotModel};
 
 use crate::config::{Reliability, RosConfig};
@@ -190,23 +193,19 @@ impl ControlLoop {
 /// The node's controller on an FRI link: the live controller (inputs through the hand-overs)
 /// and, for the depth thread's self-removal, the state of every cycle.
 struct LinkStepper {
-    live: LiveController,
+    live: PacedStep,
     joints: Writer<JointSample>,
     /// The same, for the output thread's `/joint_states`.
     published: Writer<JointSample>,
 }
 
 impl CycleStep for LinkStepper {
-    fn model(&self) -> &RobotModel {
-        self.live.model()
-    }
-
     fn follow_cycle(&mut self, cycle: f64) -> bool {
         self.live.follow_cycle(cycle)
     }
 
-    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
-        let mut sample = JointSample { t: self.live.now(), ..JointSample::NONE };
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<JointTarget> {
+        let mut sample = JointSample { t: self.live.0.now(), ..JointSample::NONE };
         sample.q[..JOINTS].copy_from_slice(q);
         sample.qd[..JOINTS].copy_from_slice(qd);
         self.joints.publish(sample);
@@ -445,18 +444,19 @@ impl RosNode {
                 (ControlLoop::Timed(runtime), io, None, Some(state_w), cmd_rx)
             }
             Some(fri) => {
+                let link_config = LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
+                    .map_err(|e| setup(e.to_string()))?;
                 let (live, io) =
-                    LiveController::new(controller, cameras.len(), size).map_err(setup)?;
+                    PacedController::new(controller, cameras.len(), size).map_err(setup)?;
                 let (joints_w, joints_r) = handover(JointSample::NONE);
                 let (published_w, published_r) = handover(JointSample::NONE);
                 let stats = live.stats();
                 let epoch = Instant::now() - Duration::from_secs_f64(live.now());
-                let stepper = LinkStepper { live, joints: joints_w, published: published_w };
+                let stepper =
+                    LinkStepper { live: PacedStep(live), joints: joints_w, published: published_w };
                 let link =
-                    LinkThread::start(&model, fri.listen, fri.stale_cycles, scheduling, |_| {
-                        stepper
-                    })
-                    .map_err(setup)?;
+                    LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)
+                        .map_err(setup)?;
                 tracing::info!(
                     "tandem ros: the robot on an FRI link, listening on {}",
                     link.local_addr()

@@ -9,10 +9,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use tandem_control::handover::{Reader, Writer, handover};
-use tandem_control::{HeadSample, Mode, StepOutput};
-use tandem_fri::controller::CycleStep;
+use tandem_control::{HeadSample, Mode};
+use tandem_fri::cycle::{CycleStep, JointTarget};
 use tandem_fri::{JOINTS, RunnerHandle};
-use tandem_model::RobotModel;
 use tandem_sim::{RunOptions, Scenario, SimError, Simulation};
 use tandem_web::sim_session::SimSnapshot;
 
@@ -63,7 +62,6 @@ impl SimPorts {
 /// A simulation as the FRI link's [`CycleStep`].
 pub struct LinkedSimulation {
     sim: Simulation,
-    model: RobotModel,
     runner: RunnerHandle,
     at_end: AtEnd,
     choices: Reader<Choice>,
@@ -79,7 +77,6 @@ pub struct LinkedSimulation {
 impl LinkedSimulation {
     /// `sim` driven through the link of `runner`, and the other threads' ends.
     pub fn new(sim: Simulation, runner: RunnerHandle, at_end: AtEnd) -> (Self, SimPorts) {
-        let model = sim.controller().model().clone();
         let (choices_w, choices) = handover(Choice::default());
         let (head_w, head) = handover(None);
         let (snapshot, snapshot_r) = handover(SimSnapshot::of(&sim));
@@ -94,7 +91,6 @@ impl LinkedSimulation {
         };
         let linked = LinkedSimulation {
             sim,
-            model,
             runner,
             at_end,
             choices,
@@ -113,7 +109,7 @@ impl LinkedSimulation {
         self.sim
     }
 
-    fn fail(&mut self, e: SimError) -> Option<StepOutput> {
+    fn fail(&mut self, e: SimError) -> Option<JointTarget> {
         self.error = Some(e);
         self.runner.stop();
         None
@@ -135,16 +131,12 @@ impl LinkedSimulation {
 }
 
 impl CycleStep for LinkedSimulation {
-    fn model(&self) -> &RobotModel {
-        &self.model
-    }
-
     fn follow_cycle(&mut self, cycle: f64) -> bool {
         (self.sim.controller().params().period - cycle).abs() < 1e-6
             || self.sim.set_period(cycle).is_ok()
     }
 
-    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<StepOutput> {
+    fn step(&mut self, q: &[f64; JOINTS], qd: &[f64; JOINTS]) -> Option<JointTarget> {
         if self.error.is_some() {
             return None;
         }
@@ -166,7 +158,13 @@ impl CycleStep for LinkedSimulation {
         self.sim.set_head_override(*self.head.latest().0);
         let out = self.sim.step_measured(q, qd);
         self.clock.store(self.sim.time().to_bits(), Ordering::Relaxed);
-        out.unwrap_or_else(|e| self.fail(e))
+        match out {
+            Ok(o) => o.map(|o| JointTarget {
+                q: std::array::from_fn(|j| o.q()[j]),
+                qd: std::array::from_fn(|j| o.qd()[j]),
+            }),
+            Err(e) => self.fail(e),
+        }
     }
 
     fn after_answer(&mut self) {

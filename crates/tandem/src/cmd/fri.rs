@@ -6,12 +6,13 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use tandem_control::runtime::PacedController;
 use tandem_control::{Controller, ControllerParams, Perception};
-use tandem_fri::controller::{ControllerSource, LiveController};
-use tandem_fri::{Link, Runner};
+use tandem_fri::cycle::CycleSource;
+use tandem_fri::{Link, LinkConfig, Runner};
 use tandem_model::RobotModel;
 use tandem_ros::config::{Network, NodeConfig};
-use tandem_ros::{FriLinkStatus, StatusPublisher};
+use tandem_ros::{FriLinkStatus, PacedStep, StatusPublisher};
 
 /// Arguments of `tandem fri`.
 #[derive(clap::Args)]
@@ -67,10 +68,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     let controller = Controller::new(model, params, Perception::Disabled)?;
     // Nobody writes the inputs' hand-overs: no head sample ever arrives.
-    let (live, _inputs) = LiveController::new(controller, 0, (1, 1)).map_err(anyhow::Error::msg)?;
-    let mut source = ControllerSource::new(live).map_err(anyhow::Error::msg)?;
-    let link =
-        Link::new(source.link_config(args.stale_cycles)).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let config = LinkConfig::from_limits(controller.joint_limits(), args.stale_cycles)?;
+    let (live, _inputs) =
+        PacedController::new(controller, 0, (1, 1)).map_err(anyhow::Error::msg)?;
+    let mut source = CycleSource::new(PacedStep(live));
+    let link = Link::new(config)?;
     let mut runner =
         Runner::bind(args.listen, link).with_context(|| format!("binding {}", args.listen))?;
     tracing::info!("tandem fri: listening on {}", runner.local_addr()?);

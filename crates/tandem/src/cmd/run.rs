@@ -14,7 +14,7 @@ use std::sync::OnceLock;
 use indicatif::ProgressBar;
 
 use serde::Serialize;
-use tandem_fri::controller::ControllerSource;
+use tandem_fri::cycle::CycleSource;
 use tandem_fri::{Link, LinkConfig, Runner};
 use tandem_sim::{RunOptions, Scenario, Simulation, Summary, output};
 
@@ -180,15 +180,14 @@ fn run_through_fri(
     fri: &FriOptions,
 ) -> anyhow::Result<(tandem_sim::Record, LinkReport, Option<&'static str>)> {
     let sim = Simulation::new(scenario, options).context("simulation")?;
-    let config = LinkConfig::for_model(sim.controller().model(), fri.stale_cycles)
-        .map_err(anyhow::Error::msg)?;
+    let config = LinkConfig::from_limits(sim.controller().joint_limits(), fri.stale_cycles)?;
     let link = Link::new(config).map_err(|e| anyhow::anyhow!("{e}"))?;
     let listen = fri.listen;
     let mut runner = Runner::bind(listen, link)
         .with_context(|| format!("binding {listen} for the KRC's packets"))?;
     // Nobody else drives this run: the simulation's other ends stay unused.
     let (world, _ports) = LinkedSimulation::new(sim, runner.handle(), AtEnd::Stop);
-    let mut source = ControllerSource::new(world).map_err(anyhow::Error::msg)?;
+    let mut source = CycleSource::new(world);
     tracing::info!("tandem run: waiting for the KRC's packets on {}", runner.local_addr()?);
     let (handle, timeout, live) = (runner.handle(), fri.timeout, fri.live_status);
     let interrupted = crate::signals::stop_on_interrupt();

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
-use tandem_fri::controller::LinkThread;
+use tandem_fri::LinkConfig;
+use tandem_fri::cycle::LinkThread;
 use tandem_fri::{LinkStats, RunnerHandle};
 use tandem_model::RobotModel;
 use tandem_model::nalgebra::Vector3;
@@ -155,7 +156,8 @@ impl FriSession {
         let at_end = AtEnd::Restart(Box::new((scenario.clone(), options)));
         let scheduling = cycle_thread.scheduling(cpu);
         let mut ports = None;
-        let link = LinkThread::start(&model, listen, 3, scheduling, |handle| {
+        let config = LinkConfig::from_limits(sim.controller().joint_limits(), 3)?;
+        let link = LinkThread::start(config, listen, scheduling, |handle| {
             let (linked, p) = LinkedSimulation::new(sim, handle, at_end);
             ports = Some(p);
             linked
