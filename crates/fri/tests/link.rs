@@ -389,7 +389,10 @@ fn link_bounds_come_from_a_seven_joint_robots_limits() {
         })
         .collect();
     assert_eq!(LinkConfig::from_limits(&limits, 3).unwrap(), lwr4);
-    assert_eq!(LinkConfig::from_limits(&limits[..2], 3).unwrap_err(), ConfigError::Joints { got: 2 });
+    assert_eq!(
+        LinkConfig::from_limits(&limits[..2], 3).unwrap_err(),
+        ConfigError::Joints { got: 2 }
+    );
     let mut bad = limits.clone();
     bad[5].v_max = f64::INFINITY;
     assert_eq!(

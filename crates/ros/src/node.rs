@@ -18,6 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use crate::fri_step::PacedStep;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::dds::{Context, Node, Publisher, Subscription};
@@ -32,9 +33,8 @@ use tandem_control::runtime::{
 use tandem_control::{Controller, ControllerParams, Diagnostics, Perception, StepOutput};
 use tandem_depth::{Camera, DepthImage, DistanceEngine, ProcessingParams};
 use tandem_fri::JOINTS;
-use tandem_fri::cycle::{CycleStep, JointTarget, LinkThread};
-use crate::fri_step::PacedStep;
 use tandem_fri::LinkConfig;
+use tandem_fri::cycle::{CycleStep, JointTarget, LinkThread};
 use tandem_model::{KinematicsData, RobotModel};
 
 use crate::config::{Reliability, RosConfig};
@@ -444,8 +444,9 @@ impl RosNode {
                 (ControlLoop::Timed(runtime), io, None, Some(state_w), cmd_rx)
             }
             Some(fri) => {
-                let link_config = LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
-                    .map_err(|e| setup(e.to_string()))?;
+                let link_config =
+                    LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
+                        .map_err(|e| setup(e.to_string()))?;
                 let (live, io) =
                     PacedController::new(controller, cameras.len(), size).map_err(setup)?;
                 let (joints_w, joints_r) = handover(JointSample::NONE);
@@ -454,9 +455,8 @@ impl RosNode {
                 let epoch = Instant::now() - Duration::from_secs_f64(live.now());
                 let stepper =
                     LinkStepper { live: PacedStep(live), joints: joints_w, published: published_w };
-                let link =
-                    LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)
-                        .map_err(setup)?;
+                let link = LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)
+                    .map_err(setup)?;
                 tracing::info!(
                     "tandem ros: the robot on an FRI link, listening on {}",
                     link.local_addr()
