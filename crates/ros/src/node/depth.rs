@@ -139,4 +139,3 @@ impl DepthThread {
         }
     }
 }
-

@@ -60,4 +60,3 @@ impl Endpoints<'_> {
         self.node.create_publisher(&t, None).map(Some).map_err(dds(name))
     }
 }
-

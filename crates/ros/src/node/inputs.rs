@@ -3,9 +3,9 @@
 //! thread's history); the counters of every input.
 
 use std::sync::Arc;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::SyncSender;
-use std::sync::Mutex;
 
 use ros2_client::dds::Subscription;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
@@ -229,4 +229,3 @@ impl InputThread {
         }
     }
 }
-

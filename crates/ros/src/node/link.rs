@@ -32,4 +32,3 @@ impl CycleStep for LinkStepper {
         self.live.step(q, qd)
     }
 }
-

@@ -16,7 +16,6 @@
 //! counters), [`depth`] (the depth thread), [`outputs`] (the output thread), [`link`] (the
 //! controller on an FRI link); this module sets them up and owns the node.
 
-
 mod depth;
 mod entities;
 mod inputs;
@@ -26,7 +25,7 @@ mod outputs;
 use std::net::IpAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::sync_channel;
+use std::sync::mpsc::{SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -36,7 +35,7 @@ use ros2_client::{NodeName, NodeOptions};
 use tandem_control::handover::handover;
 use tandem_control::perception::{JointHistory, SelfRemoval};
 use tandem_control::runtime::{OperatorCommand, PacedController, Runtime, RuntimeIo, RuntimeStats};
-use tandem_control::{Controller, ControllerParams, Perception};
+use tandem_control::{Controller, ControllerParams, Perception, StepOutput};
 use tandem_depth::{Camera, DistanceEngine, ProcessingParams};
 use tandem_fri::LinkConfig;
 use tandem_fri::cycle::LinkThread;
@@ -50,12 +49,12 @@ use crate::msg::{
     MarkerArray, PointStamped, PoseStamped, StringMsg,
 };
 use crate::port::{PortLimits, RosRobot};
-use crate::publish::{FriLinkStatus, RobotPortStatus, StatusSource};
+use crate::publish::{FriLinkStatus, InputCount, RobotPortStatus, StatusSource};
 
 use depth::{DepthThread, JointSource};
 use entities::{Endpoints, qos};
-pub use inputs::{Input, InputStats};
 use inputs::InputThread;
+pub use inputs::{Input, InputStats};
 use link::LinkStepper;
 use outputs::{OutputThread, Outputs};
 
@@ -451,4 +450,3 @@ impl RosNode {
 
 /// How long a thread waits for DDS events before checking the stop flag.
 const POLL_TIMEOUT: Duration = Duration::from_millis(50);
-

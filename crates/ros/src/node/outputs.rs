@@ -12,7 +12,7 @@ use tandem_control::runtime::RuntimeStats;
 use tandem_control::{Diagnostics, StepOutput};
 use tandem_model::{KinematicsData, RobotModel};
 
-use super::Shared;
+use super::{POLL_TIMEOUT, Shared};
 use crate::convert::JointSample;
 use crate::msg::{
     DiagnosticArray, Float64MultiArray, Header, JointState, JointTrajectory, MarkerArray,
@@ -131,4 +131,3 @@ impl OutputThread {
         send(&self.outputs.markers, || publish::markers(&header, &d, &self.model, &mut self.kin));
     }
 }
-
