@@ -25,14 +25,16 @@ fn an_obstacle_next_to_the_forearm_is_avoided_by_redundancy() {
     };
     let q0: Vec<f64> =
         q_t.iter().enumerate().map(|(i, q)| q + if i < 4 { 0.25 } else { -0.2 }).collect();
-    // An obstacle 1 cm from where the forearm's middle ends up at the target configuration,
-    // on the side facing the camera: without avoidance the arm passes right by it.
+    // An obstacle where the forearm's middle ends up at the target configuration (overlapping
+    // its ball by `OVERLAP`), on the side facing the camera: without avoidance the arm runs
+    // into it.
+    const OVERLAP: f64 = 0.01;
     let mut kin = KinematicsData::new(&model);
     forward_kinematics(&model, &mut kin, &q_t, &[0.0; 7]).unwrap();
     let fore = kin.control_points()[5].p_world;
     let along = (kin.joint_origin(5) - kin.joint_origin(3)).normalize();
     let side = along.cross(&(camera.p_cam_in_world() - fore)).normalize();
-    let centre = fore + side * (model.control_points[5].radius + 0.04 + 0.01);
+    let centre = fore + side * (model.control_points[5].radius + 0.04 - OVERLAP);
     let obstacle = Capsule { a: centre, b: centre, radius: 0.04 };
     let frame = frame_of(&camera, &[obstacle]);
     let frames = [&frame];

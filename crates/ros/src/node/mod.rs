@@ -12,9 +12,9 @@
 //! Nothing here runs in the control loop: the port only copies the latest joint state and
 //! hands the command over (a bounded channel, never blocking).
 //!
-//! By role: [`entities`] (QoS and the DDS topics), [`inputs`] (the input thread and its
-//! counters), [`depth`] (the depth thread), [`outputs`] (the output thread), [`link`] (the
-//! controller on an FRI link); this module sets them up and owns the node.
+//! By role, in `node/`: `entities.rs` (QoS and the DDS topics), `inputs.rs` (the input thread
+//! and its counters), `depth.rs` (the depth thread), `outputs.rs` (the output thread),
+//! `link.rs` (the controller on an FRI link); this module sets them up and owns the node.
 
 mod depth;
 mod entities;
