@@ -4,7 +4,7 @@
 //!
 //! - *inputs*: head pose, joint states, mode and `θ_d` → the runtime's hand-overs;
 //! - *depth*: depth images and camera info, cleaned of the robot at each frame's capture time
-//!   ([`SelfRemoval`](tandem_control::perception::SelfRemoval) with a joint history the input
+//!   ([`SelfRemoval`] with a joint history the input
 //!   thread feeds, or the FRI link's states) → the runtime's depth hand-over;
 //! - *outputs*: the joint commands of every cycle, and at `publish.status_rate` the
 //!   diagnostics, target, clearances and markers.
