@@ -37,14 +37,15 @@ fn early_smoke_1_e000015() {
     check("early-smoke-1-e000015");
 }
 
+/// Fixed by the contact margin (C10): the arm crept into the hand at the sigmoid's 1 − f > 0.
 #[test]
-#[ignore = "known failure: robot-caused contacts with the person's reaching hand (docs/validation.md, Findings)"]
 fn smoke_1_e000001() {
     check("smoke-1-e000001");
 }
 
+/// Fixed by the Panda's control points on the hand and on link 5's off-axis housing: the hand
+/// swung into the person's hand unseen by the body bounds (docs/validation.md, Findings).
 #[test]
-#[ignore = "known failure: robot-caused contacts with the person's reaching hand (docs/validation.md, Findings)"]
 fn smoke_1_e000005() {
     check("smoke-1-e000005");
 }
@@ -65,4 +66,10 @@ fn smoke_1_e000009() {
 #[ignore = "known failure: robot-caused contacts with the person's reaching hand (docs/validation.md, Findings)"]
 fn smoke_1_e000012() {
     check("smoke-1-e000012");
+}
+
+#[test]
+#[ignore = "known failure: robot-caused contacts with the person's reaching hand (docs/validation.md, Findings)"]
+fn smoke_1_e000015() {
+    check("smoke-1-e000015");
 }

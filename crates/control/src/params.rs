@@ -115,6 +115,10 @@ pub struct ControllerParams {
     /// `|J_cᵢᵀ u_min| ≤` this (m/rad): joint i does not move the control point toward the
     /// obstacle, its bound is not changed (23).
     pub influence_epsilon: f64,
+    /// Contact margin `D_c` (m): at a clearance `D_min ≤ D_c` a body point's risk is 1, so the
+    /// velocity bound toward its obstacle is 0 (23) instead of the sigmoid's `1 − f(D) > 0`,
+    /// which lets an arm the task drags creep into what it touches (`docs/equations.md`, C10).
+    pub contact_margin: f64,
     /// Relative rank tolerance of the SNS solver's pseudoinverse: task directions whose
     /// singular value is below this fraction of the largest are treated as lost (a singular
     /// arm), so the command stays bounded near singularities (docs/controller.md).
@@ -149,6 +153,7 @@ impl Default for ControllerParams {
             head_jump_margin: 0.05,
             depth_max_age: 0.1,
             influence_epsilon: 1e-3,
+            contact_margin: 0.01,
             rank_tolerance: 1e-3,
             ssm: SsmParams::default(),
         }
@@ -231,6 +236,7 @@ impl ControllerParams {
             ("head_grace", self.head_grace),
             ("head_jump_margin", self.head_jump_margin),
             ("influence_epsilon", self.influence_epsilon),
+            ("contact_margin", self.contact_margin),
             ("ssm.v_human", self.ssm.v_human),
             ("ssm.intrusion", self.ssm.intrusion),
             ("ssm.z_person", self.ssm.z_person),
@@ -253,6 +259,13 @@ impl ControllerParams {
                 name: "theta_d_deg",
                 value: self.theta_d_deg,
                 why: "must be in [0, 180] degrees",
+            });
+        }
+        if self.contact_margin >= self.rho {
+            return Err(ParamError::Range {
+                name: "contact_margin",
+                value: self.contact_margin,
+                why: "must be < rho",
             });
         }
         if self.k_d >= 1.0 {

@@ -577,7 +577,10 @@ impl Controller {
                 }
                 if let Some(u) = pd.u_min {
                     let jac = &self.kin.control_points()[i].jacobian[..n];
-                    self.risk.add_point(jac, &u, pd.risk, self.params.influence_epsilon);
+                    // C10: at the contact margin no motion toward the obstacle is left.
+                    let touching = pd.d_min.is_some_and(|d| d <= self.params.contact_margin);
+                    let risk = if touching { 1.0 } else { pd.risk };
+                    self.risk.add_point(jac, &u, risk, self.params.influence_epsilon);
                 }
             }
         }

@@ -92,10 +92,12 @@ fn an_obstacle_next_to_the_forearm_is_avoided_by_redundancy() {
         min(&without),
         d.position_error.norm()
     );
-    // The paper's bounds (23) scale the robot's own velocity limits by 1 − f: they bind only
-    // close to contact (f → 1) and slow the motions toward the obstacle; they push nothing
-    // away (docs/controller.md). What must hold: no contact, and every commanded velocity
-    // inside the risk-shaped bounds (checked inside `run`).
+    // The bounds (23) slow the motions toward the obstacle, to none at the contact margin
+    // (C10); they push nothing away (docs/controller.md). The difference they make: without
+    // them the forearm runs into the obstacle, with them it stops short of it and the tool
+    // reaches its target all the same (redundancy); every commanded velocity stays inside the
+    // risk-shaped bounds (checked inside `run`).
+    assert!(min(&without) < 0.0, "the blind arm must run into the obstacle: {}", min(&without));
     assert!(min(&with) > 0.0, "touched the obstacle: {}", min(&with));
     assert!(with[0] < params.rho, "the obstacle must be within ρ from the start");
     // The tool still converges (redundancy), as it does without the obstacle.
