@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use tandem_model::MAX_DOF;
-use tandem_sns::{Breach, CommandGuard, GuardError, GuardStats, JointLimits, Verdict};
+use tandem_sns::{Breach, CommandGuard, GuardError, GuardStats, JointBounds, Verdict};
 
 use crate::StepOutput;
 
@@ -78,7 +78,7 @@ pub struct CommandStream {
 impl CommandStream {
     /// A stream for joints with `limits` (the controller's, [`crate::Controller::joint_limits`])
     /// at `period` (s); not synchronised yet.
-    pub fn new(limits: &[JointLimits], period: f64) -> Result<Self, GuardError> {
+    pub fn new(limits: &[JointBounds], period: f64) -> Result<Self, GuardError> {
         let guard = CommandGuard::new(limits, period)?;
         Ok(CommandStream {
             sent: StepOutput { n: limits.len(), ..StepOutput::default() },
@@ -175,8 +175,8 @@ impl CommandStream {
 mod tests {
     use super::*;
 
-    fn limits() -> [JointLimits; 2] {
-        [JointLimits { q_min: -2.0, q_max: 2.0, v_max: 1.0, a_max: 5.0 }; 2]
+    fn limits() -> [JointBounds; 2] {
+        [JointBounds { q_min: -2.0, q_max: 2.0, v_max: 1.0, a_max: 5.0 }; 2]
     }
 
     #[test]

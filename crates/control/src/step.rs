@@ -9,12 +9,10 @@
 //! [`Diagnostics`] record.
 
 use nalgebra::{Matrix3, SMatrix, Vector3};
-use tandem_depth::{
-    ControlPoint as DepthPoint, DepthImage, DistanceEngine, DistanceParams, PointDistance,
-};
+use tandem_depth::{Ball, DepthImage, DistanceEngine, DistanceParams, PointDistance};
 use tandem_model::{JointKind, KinematicsData, MAX_DOF, RobotModel, forward_kinematics};
 use tandem_sns::{
-    BoxStatus, FixedProblem, FixedWorkspace, JointBox, JointLimits, MAX_JOINTS, SolverOptions,
+    BoxStatus, FixedProblem, FixedWorkspace, JointBounds, JointBox, MAX_JOINTS, SolverOptions,
     Status, shape_acceleration_box, solve,
 };
 
@@ -131,10 +129,10 @@ pub struct Controller {
     kin: KinematicsData,
     problem: FixedProblem,
     workspace: FixedWorkspace,
-    limits: [JointLimits; MAX_DOF],
+    limits: [JointBounds; MAX_DOF],
     boxes: [JointBox; MAX_DOF],
     velocity_bounds: [(f64, f64); MAX_DOF],
-    depth_points: Vec<DepthPoint>,
+    depth_points: Vec<Ball>,
     distances: Vec<PointDistance>,
     ee_point: usize,
     risk: RiskBounds,
@@ -184,10 +182,10 @@ impl Controller {
         }
         let problem = FixedProblem::new(n).map_err(|e| ControlError::Model(e.to_string()))?;
         let workspace = FixedWorkspace::new(&problem);
-        let mut limits = [JointLimits { q_min: 0.0, q_max: 0.0, v_max: 1.0, a_max: 1.0 }; MAX_DOF];
+        let mut limits = [JointBounds { q_min: 0.0, q_max: 0.0, v_max: 1.0, a_max: 1.0 }; MAX_DOF];
         for (j, joint) in model.joints.iter().enumerate() {
             let l = &joint.limits;
-            limits[j] = JointLimits {
+            limits[j] = JointBounds {
                 q_min: l.lower.max(-UNLIMITED_POSITION),
                 q_max: l.upper.min(UNLIMITED_POSITION),
                 v_max: l.velocity,
@@ -210,7 +208,7 @@ impl Controller {
             boxes: [JointBox { lower: 0.0, upper: 0.0, brake: 0.0, status: BoxStatus::Ok };
                 MAX_DOF],
             velocity_bounds: [(0.0, 0.0); MAX_DOF],
-            depth_points: vec![DepthPoint { p_world: Vector3::zeros(), radius: 0.0 }; ncp],
+            depth_points: vec![Ball { p_world: Vector3::zeros(), radius: 0.0 }; ncp],
             distances: vec![PointDistance::default(); ncp],
             ee_point,
             risk: RiskBounds::default(),
@@ -241,7 +239,7 @@ impl Controller {
 
     /// The joint limits the controller keeps (position, velocity, acceleration; a continuous
     /// joint's position range is ±10⁶ rad): what every port's command guard checks.
-    pub fn joint_limits(&self) -> &[JointLimits] {
+    pub fn joint_limits(&self) -> &[JointBounds] {
         &self.limits[..self.model.dof()]
     }
 
@@ -524,7 +522,7 @@ impl Controller {
     ) -> bool {
         for (i, cp) in self.model.control_points.iter().enumerate() {
             self.depth_points[i] =
-                DepthPoint { p_world: self.kin.control_points()[i].p_world, radius: cp.radius };
+                Ball { p_world: self.kin.control_points()[i].p_world, radius: cp.radius };
         }
         let engine = match &self.perception {
             Perception::Disabled => {

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use tandem_control::perception::{JointHistory, PerceptionError, SelfRemoval};
 use tandem_depth::{
-    Capsule, ControlPoint, DistanceEngine, DistanceParams, PointDistance, ProcessingParams,
+    Ball, Capsule, DistanceEngine, DistanceParams, PointDistance, ProcessingParams,
 };
 use tandem_model::{KinematicsData, RobotModel, forward_kinematics};
 
@@ -69,11 +69,11 @@ fn a_late_frame_of_a_moving_arm_is_cleaned_at_its_capture_time() {
 
     // The control points at the capture time see nothing in the cleaned frame.
     let engine = DistanceEngine::new(vec![camera.clone()]).unwrap();
-    let points: Vec<ControlPoint> = model
+    let points: Vec<Ball> = model
         .control_points
         .iter()
         .zip(kin.control_points())
-        .map(|(c, k)| ControlPoint { p_world: k.p_world, radius: c.radius })
+        .map(|(c, k)| Ball { p_world: k.p_world, radius: c.radius })
         .collect();
     let mut out = vec![PointDistance::default(); points.len()];
     engine.evaluate(&[&frame], &points, &DistanceParams::default(), &mut out).unwrap();

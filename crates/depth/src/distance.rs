@@ -8,7 +8,7 @@ use crate::{Camera, DepthError, DepthImage, ROW_ALIGN};
 
 /// A point on the robot whose clearance is monitored: a sphere of `radius` at `p_world`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControlPoint {
+pub struct Ball {
     /// Position, world frame, metres.
     pub p_world: Vector3<f64>,
     /// Radius (of the link's capsule), metres, subtracted from distances (`docs/equations.md` I16).
@@ -168,7 +168,7 @@ impl DistanceEngine {
     pub fn evaluate(
         &self,
         frames: &[&DepthImage],
-        points: &[ControlPoint],
+        points: &[Ball],
         params: &DistanceParams,
         out: &mut [PointDistance],
     ) -> Result<(), DepthError> {
@@ -180,7 +180,7 @@ impl DistanceEngine {
     pub fn evaluate_whole_image(
         &self,
         frames: &[&DepthImage],
-        points: &[ControlPoint],
+        points: &[Ball],
         params: &DistanceParams,
         out: &mut [PointDistance],
     ) -> Result<(), DepthError> {
@@ -190,7 +190,7 @@ impl DistanceEngine {
     fn evaluate_impl(
         &self,
         frames: &[&DepthImage],
-        points: &[ControlPoint],
+        points: &[Ball],
         params: &DistanceParams,
         out: &mut [PointDistance],
         windowed: bool,
@@ -206,7 +206,7 @@ impl DistanceEngine {
     fn check_inputs(
         &self,
         frames: &[&DepthImage],
-        points: &[ControlPoint],
+        points: &[Ball],
         out: &[PointDistance],
     ) -> Result<(), DepthError> {
         if frames.len() != self.sensors.len() {
@@ -251,7 +251,7 @@ impl DistanceEngine {
     fn evaluate_point(
         &self,
         frames: &[&DepthImage],
-        p: &ControlPoint,
+        p: &Ball,
         params: &DistanceParams,
         windowed: bool,
     ) -> PointDistance {

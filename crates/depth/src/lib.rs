@@ -9,7 +9,7 @@
 //!    ([`DepthImage::decode`] for `16UC1`/`32FC1`, [`DepthImage::decode_tum_png`]).
 //! 3. [`FrameProcessor::process`] — removes the robot (world-frame [`Capsule`]s, inflated) and
 //!    speckle; removed pixels are "no reading".
-//! 4. [`DistanceEngine::evaluate`] — for world-frame [`ControlPoint`]s, writes one
+//! 4. [`DistanceEngine::evaluate`] — for world-frame [`Ball`]s, writes one
 //!    [`PointDistance`] each (clearance, nearest point, `u_min`, `ū_mean`, `h`, (13), (21)),
 //!    fused over all cameras.
 //!
@@ -28,7 +28,7 @@ mod process;
 mod render;
 
 pub use camera::{Camera, DepthRange, Intrinsics, MAX_IMAGE_SIDE};
-pub use distance::{ControlPoint, DistanceEngine, DistanceParams, PointDistance};
+pub use distance::{Ball, DistanceEngine, DistanceParams, PointDistance};
 pub use error::DepthError;
 pub use image::{DepthImage, Encoding, NO_READING, ROW_ALIGN, RawDepth, TUM_UNITS_PER_M};
 pub use kernel::Kernel;
@@ -46,7 +46,7 @@ pub fn inspect_frame(
     image: &mut DepthImage,
     robot: &[Capsule],
     processing: &ProcessingParams,
-    points: &[ControlPoint],
+    points: &[Ball],
     params: &DistanceParams,
 ) -> Result<Vec<PointDistance>, DepthError> {
     FrameProcessor::new(camera).process(camera, processing, robot, image)?;

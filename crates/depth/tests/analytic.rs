@@ -11,8 +11,8 @@ mod common;
 use common::Rng;
 use nalgebra::Vector3;
 use tandem_depth::{
-    Camera, Capsule, ControlPoint, DepthImage, DistanceEngine, DistanceParams, Encoding,
-    PointDistance, RawDepth, render_capsules,
+    Ball, Camera, Capsule, DepthImage, DistanceEngine, DistanceParams, Encoding, PointDistance,
+    RawDepth, render_capsules,
 };
 
 /// Quantises a frame through the TUM PNG round trip (0.2 mm steps).
@@ -45,7 +45,7 @@ fn via_16uc1(cam: &Camera, img: &DepthImage) -> DepthImage {
     out
 }
 
-fn eval(cam: &Camera, frame: &DepthImage, p: ControlPoint, frustum: bool) -> PointDistance {
+fn eval(cam: &Camera, frame: &DepthImage, p: Ball, frustum: bool) -> PointDistance {
     let mut out = [PointDistance::default()];
     let params = DistanceParams { frustum_correction: frustum, ..Default::default() };
     DistanceEngine::new(vec![cam.clone()])
@@ -91,9 +91,8 @@ fn plane_clearance_within_quantisation() {
                 let p = cam.intrinsics().unproject(u, v, zp) - n * (gap + radius);
                 let exact = gap; // distance to the plane minus the radius
                 for frustum in [false, true] {
-                    let got = eval(&cam, &frame, ControlPoint { p_world: p, radius }, frustum)
-                        .d_min
-                        .unwrap();
+                    let got =
+                        eval(&cam, &frame, Ball { p_world: p, radius }, frustum).d_min.unwrap();
                     // Quantisation moves the surface by ≤ quant/2 along z; the nearest sample is
                     // within half a pixel diagonal of the foot of the perpendicular.
                     let z = p.z + gap;
@@ -144,7 +143,7 @@ fn sphere_clearance_exact_in_view_and_conservative_in_grey_region() {
         let front = p.z < s.z - big_r; // every reading of the sphere is farther than the point
         let seen = dir.dot(&nearest) < 0.0; // the nearest surface point faces the camera
         for frustum in [false, true] {
-            let got = eval(&cam, &frame, ControlPoint { p_world: p, radius }, frustum).d_min;
+            let got = eval(&cam, &frame, Ball { p_world: p, radius }, frustum).d_min;
             let got = got.expect("within ρ of the sphere");
             let sample = 0.71 * nearest.z / 525.0 * 2.0; // one pixel footprint at that depth
             if front && seen {

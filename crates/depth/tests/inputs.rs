@@ -4,8 +4,8 @@
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
 use tandem_depth::{
-    Camera, ControlPoint, DepthError, DepthImage, DepthRange, DistanceEngine, DistanceParams,
-    Encoding, Intrinsics, PointDistance, RawDepth,
+    Ball, Camera, DepthError, DepthImage, DepthRange, DistanceEngine, DistanceParams, Encoding,
+    Intrinsics, PointDistance, RawDepth,
 };
 
 /// An expected-error predicate.
@@ -264,7 +264,7 @@ fn bad_evaluation_inputs_are_rejected() {
     let engine = DistanceEngine::new(vec![cam.clone()]).unwrap();
     let frame = DepthImage::for_camera(&cam);
     let small = DepthImage::new(320, 240).unwrap();
-    let p = ControlPoint { p_world: Vector3::new(0.0, 0.0, 1.0), radius: 0.05 };
+    let p = Ball { p_world: Vector3::new(0.0, 0.0, 1.0), radius: 0.05 };
     let mut out = [PointDistance::default()];
     let ok = DistanceParams::default();
     assert!(engine.evaluate(&[&frame], &[p], &ok, &mut out).is_ok());
@@ -285,10 +285,10 @@ fn bad_evaluation_inputs_are_rejected() {
         Err(DepthError::LengthMismatch { .. })
     ));
     for bad in [
-        ControlPoint { p_world: Vector3::new(f64::NAN, 0.0, 1.0), radius: 0.0 },
-        ControlPoint { p_world: Vector3::new(0.0, f64::INFINITY, 1.0), radius: 0.0 },
-        ControlPoint { p_world: Vector3::new(0.0, 0.0, 1.0), radius: -0.1 },
-        ControlPoint { p_world: Vector3::new(0.0, 0.0, 1.0), radius: f64::NAN },
+        Ball { p_world: Vector3::new(f64::NAN, 0.0, 1.0), radius: 0.0 },
+        Ball { p_world: Vector3::new(0.0, f64::INFINITY, 1.0), radius: 0.0 },
+        Ball { p_world: Vector3::new(0.0, 0.0, 1.0), radius: -0.1 },
+        Ball { p_world: Vector3::new(0.0, 0.0, 1.0), radius: f64::NAN },
     ] {
         assert!(matches!(
             engine.evaluate(&[&frame], &[bad], &ok, &mut out),
@@ -315,7 +315,7 @@ fn bad_evaluation_inputs_are_rejected() {
         Vector3::new(0.0, 0.0, -1e300),
         Vector3::new(3e38, 0.0, 1.0),
     ] {
-        let p = ControlPoint { p_world: far, radius: 0.0 };
+        let p = Ball { p_world: far, radius: 0.0 };
         engine.evaluate(&[&wall], &[p], &ok, &mut out).unwrap();
         assert_eq!(out[0], PointDistance::default());
     }
@@ -333,8 +333,8 @@ fn risk_and_magnitude_follow_equations_13_and_21() {
     wall.load_metres(&vec![2.0; 640 * 480], cam.range()).unwrap();
     let mut out = [PointDistance::default(); 2];
     let pts = [
-        ControlPoint { p_world: Vector3::new(0.0, 0.0, 1.85), radius: 0.0 },
-        ControlPoint { p_world: Vector3::new(0.0, 0.0, 1.0), radius: 0.0 },
+        Ball { p_world: Vector3::new(0.0, 0.0, 1.85), radius: 0.0 },
+        Ball { p_world: Vector3::new(0.0, 0.0, 1.0), radius: 0.0 },
     ];
     DistanceEngine::new(vec![cam]).unwrap().evaluate(&[&wall], &pts, &params, &mut out).unwrap();
     let d = out[0].d_min.unwrap();

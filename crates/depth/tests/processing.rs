@@ -11,8 +11,8 @@ use common::{Rng, look_at};
 use nalgebra::{Rotation3, Vector3};
 use proptest::prelude::*;
 use tandem_depth::{
-    Camera, Capsule, ControlPoint, DepthImage, DepthRange, DistanceEngine, DistanceParams,
-    FrameProcessor, PointDistance, ProcessingParams, SpeckleParams, render_capsules,
+    Ball, Camera, Capsule, DepthImage, DepthRange, DistanceEngine, DistanceParams, FrameProcessor,
+    PointDistance, ProcessingParams, SpeckleParams, render_capsules,
 };
 
 /// The paper's camera placement (docs/equations.md, "Sensors"): 1.5 m in front of the robot base,
@@ -24,7 +24,7 @@ fn camera() -> Camera {
 
 /// An LWR-like chain at a random configuration: joint points, its capsules and its 9 control
 /// points (4 on the upper arm, 4 on the forearm, 1 at the tool tip).
-fn robot(rng: &mut Rng) -> (Vec<Vector3<f64>>, Vec<Capsule>, Vec<ControlPoint>) {
+fn robot(rng: &mut Rng) -> (Vec<Vector3<f64>>, Vec<Capsule>, Vec<Ball>) {
     let lengths = [0.3105, 0.40, 0.39, 0.078 + 0.132];
     let radii = [0.08, 0.07, 0.07, 0.04];
     let mut p = vec![Vector3::zeros()];
@@ -45,13 +45,13 @@ fn robot(rng: &mut Rng) -> (Vec<Vector3<f64>>, Vec<Capsule>, Vec<ControlPoint>) 
     let mut cps = vec![];
     for seg in [1, 2] {
         for j in 1..=4 {
-            cps.push(ControlPoint {
+            cps.push(Ball {
                 p_world: p[seg] + (p[seg + 1] - p[seg]) * (j as f64 / 4.0),
                 radius: radii[seg],
             });
         }
     }
-    cps.push(ControlPoint { p_world: p[4], radius: radii[3] });
+    cps.push(Ball { p_world: p[4], radius: radii[3] });
     (p, capsules, cps)
 }
 
@@ -216,10 +216,10 @@ fn planted_speckle_is_removed_and_surfaces_survive() {
     let clean = frame.clone();
     frame.load_metres(&m, cam.range()).unwrap();
     let engine = DistanceEngine::new(vec![cam.clone()]).unwrap();
-    let pts: Vec<ControlPoint> = planted
+    let pts: Vec<Ball> = planted
         .iter()
         .take(50)
-        .map(|&(u, v)| ControlPoint {
+        .map(|&(u, v)| Ball {
             p_world: i.unproject(
                 u as f64,
                 v as f64,

@@ -9,8 +9,8 @@ mod common;
 use common::{Rng, cases, reference};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use tandem_depth::{
-    Camera, ControlPoint, DepthImage, DepthRange, DistanceEngine, DistanceParams, Intrinsics,
-    Kernel, PointDistance,
+    Ball, Camera, DepthImage, DepthRange, DistanceEngine, DistanceParams, Intrinsics, Kernel,
+    PointDistance,
 };
 
 fn random_camera(rng: &mut Rng) -> Camera {
@@ -58,7 +58,7 @@ fn random_frame(rng: &mut Rng, cam: &Camera) -> DepthImage {
 }
 
 /// A control point near a random pixel's reading, or off the image, or behind the camera.
-fn random_point(rng: &mut Rng, cam: &Camera, frame: &DepthImage) -> ControlPoint {
+fn random_point(rng: &mut Rng, cam: &Camera, frame: &DepthImage) -> Ball {
     let i = *cam.intrinsics();
     let u = rng.uniform(-0.2, 1.2) * i.width as f64;
     let v = rng.uniform(-0.2, 1.2) * i.height as f64;
@@ -73,7 +73,7 @@ fn random_point(rng: &mut Rng, cam: &Camera, frame: &DepthImage) -> ControlPoint
     } else {
         Vector3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), z)
     };
-    ControlPoint { p_world: cam.cam_to_world(&p_cam), radius: rng.uniform(0.0, 0.1) }
+    Ball { p_world: cam.cam_to_world(&p_cam), radius: rng.uniform(0.0, 0.1) }
 }
 
 #[test]
@@ -88,7 +88,7 @@ fn windowed_equals_whole_image_and_reference() {
         let cams: Vec<Camera> = (0..ncam).map(|_| random_camera(&mut rng)).collect();
         let frames: Vec<DepthImage> = cams.iter().map(|c| random_frame(&mut rng, c)).collect();
         let refs: Vec<&DepthImage> = frames.iter().collect();
-        let points: Vec<ControlPoint> =
+        let points: Vec<Ball> =
             (0..4).map(|k| random_point(&mut rng, &cams[k % ncam], &frames[k % ncam])).collect();
         let params = DistanceParams {
             rho: rng.uniform(0.05, 0.8),
@@ -162,8 +162,7 @@ fn simd_variants_equal_their_portable_twins() {
         }
     }
     for _ in 0..200 {
-        let points: Vec<ControlPoint> =
-            (0..5).map(|_| random_point(&mut rng, &cam, &frame)).collect();
+        let points: Vec<Ball> = (0..5).map(|_| random_point(&mut rng, &cam, &frame)).collect();
         let params = DistanceParams {
             rho: rng.uniform(0.05, 0.6),
             frustum_correction: rng.below(2) == 1,
@@ -199,8 +198,8 @@ fn fusion_is_min_over_cameras_and_union_of_danger_zones() {
     };
     let (fa, fb) = (frame(&a), frame(&b));
     let points = [
-        ControlPoint { p_world: Vector3::new(0.0, 0.0, 0.6), radius: 0.05 },
-        ControlPoint { p_world: Vector3::new(0.25, 0.2, 0.8), radius: 0.0 },
+        Ball { p_world: Vector3::new(0.0, 0.0, 0.6), radius: 0.05 },
+        Ball { p_world: Vector3::new(0.25, 0.2, 0.8), radius: 0.0 },
     ];
     let params = DistanceParams::default();
     let eval = |cams: Vec<Camera>, frames: &[&DepthImage]| {
@@ -258,8 +257,7 @@ fn rendered_and_processed_frames_keep_tile_bounds_valid() {
         if case % 2 == 0 {
             proc.process(&cam, &Default::default(), &caps[1..], &mut frame).unwrap();
         }
-        let points: Vec<ControlPoint> =
-            (0..8).map(|_| random_point(&mut rng, &cam, &frame)).collect();
+        let points: Vec<Ball> = (0..8).map(|_| random_point(&mut rng, &cam, &frame)).collect();
         let params = DistanceParams { frustum_correction: case % 3 == 0, ..Default::default() };
         engine.evaluate(&[&frame], &points, &params, &mut out).unwrap();
         engine.evaluate_whole_image(&[&frame], &points, &params, &mut whole).unwrap();

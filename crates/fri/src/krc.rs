@@ -42,7 +42,7 @@ use crate::stats::LatencyHistogram;
 
 /// A fault the simulator can inject.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FaultKind {
+pub enum KrcFault {
     /// The measurement packet is lost on the wire (never sent).
     Drop,
     /// The measurement packet is held back and sent after the next one (late, out of order).
@@ -58,14 +58,14 @@ pub enum FaultKind {
     QualityDrop,
 }
 
-impl FaultKind {
-    const NAMES: [(&'static str, FaultKind); 6] = [
-        ("drop", FaultKind::Drop),
-        ("delay", FaultKind::Delay),
-        ("duplicate", FaultKind::Duplicate),
-        ("corrupt", FaultKind::Corrupt),
-        ("drive-error", FaultKind::DriveError),
-        ("quality-drop", FaultKind::QualityDrop),
+impl KrcFault {
+    const NAMES: [(&'static str, KrcFault); 6] = [
+        ("drop", KrcFault::Drop),
+        ("delay", KrcFault::Delay),
+        ("duplicate", KrcFault::Duplicate),
+        ("corrupt", KrcFault::Corrupt),
+        ("drive-error", KrcFault::DriveError),
+        ("quality-drop", KrcFault::QualityDrop),
     ];
 
     /// Command-line name.
@@ -78,7 +78,7 @@ impl FaultKind {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FaultWindow {
     /// What happens.
-    pub kind: FaultKind,
+    pub kind: KrcFault,
     /// First cycle (0-based).
     pub start: u64,
     /// Number of cycles (≥ 1).
@@ -86,7 +86,7 @@ pub struct FaultWindow {
 }
 
 impl FaultWindow {
-    fn covers(&self, kind: FaultKind, k: u64) -> bool {
+    fn covers(&self, kind: KrcFault, k: u64) -> bool {
         self.kind == kind && k >= self.start && k - self.start < self.len
     }
 }
@@ -106,7 +106,7 @@ impl FromStr for FaultWindow {
         let err = || FaultParseError(s.to_owned());
         let (name, at) = s.split_once('@').ok_or_else(err)?;
         let kind =
-            FaultKind::NAMES.iter().find(|(n, _)| *n == name).map(|(_, k)| *k).ok_or_else(err)?;
+            KrcFault::NAMES.iter().find(|(n, _)| *n == name).map(|(_, k)| *k).ok_or_else(err)?;
         let (start, len) = match at.split_once('+') {
             Some((a, b)) => (a.parse().map_err(|_| err())?, b.parse().map_err(|_| err())?),
             None => (at.parse().map_err(|_| err())?, 1),
@@ -209,7 +209,7 @@ impl KrcConfig {
         Ok(())
     }
 
-    fn fault(&self, kind: FaultKind, k: u64) -> bool {
+    fn fault(&self, kind: KrcFault, k: u64) -> bool {
         self.faults.iter().any(|f| f.covers(kind, k))
     }
 }
@@ -608,7 +608,7 @@ impl KrcSim {
             error: self.error_bits,
             ..RobotStatus::default()
         };
-        let quality = if self.cfg.fault(FaultKind::QualityDrop, k) {
+        let quality = if self.cfg.fault(KrcFault::QualityDrop, k) {
             Quality::Unacceptable
         } else {
             self.quality.quality(dt)
@@ -649,7 +649,7 @@ impl KrcSim {
         }
 
         // A drive error appears: the robot stops at once; the state follows next cycle.
-        self.error_bits = if self.cfg.fault(FaultKind::DriveError, k) { 0x1 } else { 0 };
+        self.error_bits = if self.cfg.fault(KrcFault::DriveError, k) { 0x1 } else { 0 };
         let commanding = self.state == InterfaceState::Command && self.error_bits == 0;
         if self.error_bits != 0 {
             self.stop_robot();
@@ -737,12 +737,12 @@ impl KrcSim {
             Some(Pending { seq: p.header.send_seq, sent_at: Instant::now(), answer: None });
         let late = self.held.take();
         let fault = |kind| self.cfg.fault(kind, k);
-        let duplicate = fault(FaultKind::Duplicate);
-        if fault(FaultKind::Drop) {
+        let duplicate = fault(KrcFault::Duplicate);
+        if fault(KrcFault::Drop) {
             // lost on the wire
-        } else if fault(FaultKind::Delay) {
+        } else if fault(KrcFault::Delay) {
             self.held = Some(buf);
-        } else if fault(FaultKind::Corrupt) {
+        } else if fault(KrcFault::Corrupt) {
             match k % 4 {
                 0 => self.send(&buf[..MSR_SIZE - 1])?,
                 1 => {
@@ -790,20 +790,20 @@ mod tests {
     #[test]
     fn fault_windows_parse_and_print() {
         let f: FaultWindow = "drop@200+10".parse().unwrap();
-        assert_eq!(f, FaultWindow { kind: FaultKind::Drop, start: 200, len: 10 });
+        assert_eq!(f, FaultWindow { kind: KrcFault::Drop, start: 200, len: 10 });
         assert_eq!(f.to_string(), "drop@200+10");
         let f: FaultWindow = "quality-drop@7".parse().unwrap();
-        assert_eq!(f, FaultWindow { kind: FaultKind::QualityDrop, start: 7, len: 1 });
-        for (name, kind) in FaultKind::NAMES {
+        assert_eq!(f, FaultWindow { kind: KrcFault::QualityDrop, start: 7, len: 1 });
+        for (name, kind) in KrcFault::NAMES {
             let w: FaultWindow = format!("{name}@1+2").parse().unwrap();
             assert_eq!(w.kind, kind);
         }
         for bad in ["", "drop", "drop@", "drop@x", "drop@1+0", "drop@1+", "spill@3", "drop@-1"] {
             assert!(bad.parse::<FaultWindow>().is_err(), "{bad}");
         }
-        assert!(f.covers(FaultKind::QualityDrop, 7));
-        assert!(!f.covers(FaultKind::QualityDrop, 8));
-        assert!(!f.covers(FaultKind::Drop, 7));
+        assert!(f.covers(KrcFault::QualityDrop, 7));
+        assert!(!f.covers(KrcFault::QualityDrop, 8));
+        assert!(!f.covers(KrcFault::Drop, 7));
     }
 
     /// The rating's thresholds, case by case (T = 5 ms, window 100).

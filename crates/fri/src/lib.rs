@@ -21,7 +21,7 @@ pub mod runner;
 pub mod sources;
 pub mod stats;
 
-pub use krc::{FaultKind, FaultWindow, KrcConfig, KrcError, KrcReport, KrcSim};
+pub use krc::{FaultWindow, KrcConfig, KrcError, KrcFault, KrcReport, KrcSim};
 pub use link::{
     ConfigError, Dropped, JointCommandSource, Link, LinkConfig, LinkPhase, LinkStats, MeasuredState,
 };

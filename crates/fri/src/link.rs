@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
-use tandem_sns::{CommandGuard, JointLimits, Verdict};
+use tandem_sns::{CommandGuard, JointBounds, Verdict};
 
 use crate::packet::{
     CMD_SIZE, CommandPacket, Header, InterfaceState, JOINTS, KrcStatistics, MeasurementPacket,
@@ -71,7 +71,7 @@ impl LinkConfig {
 
     /// The bounds of a 7-joint robot, joint by joint (e.g. a controller's
     /// `joint_limits()`), timeout `stale_cycles`; checked ([`LinkConfig::validate`]).
-    pub fn from_limits(limits: &[JointLimits], stale_cycles: u32) -> Result<Self, ConfigError> {
+    pub fn from_limits(limits: &[JointBounds], stale_cycles: u32) -> Result<Self, ConfigError> {
         if limits.len() != JOINTS {
             return Err(ConfigError::Joints { got: limits.len() });
         }
@@ -386,7 +386,7 @@ impl Link {
     /// A link with validated bounds.
     pub fn new(config: LinkConfig) -> Result<Self, ConfigError> {
         config.validate()?;
-        let limits: [JointLimits; JOINTS] = std::array::from_fn(|j| JointLimits {
+        let limits: [JointBounds; JOINTS] = std::array::from_fn(|j| JointBounds {
             q_min: config.q_min[j],
             q_max: config.q_max[j],
             v_max: config.v_max[j],

@@ -378,10 +378,10 @@ fn invalid_link_configurations_are_rejected() {
 #[test]
 fn link_bounds_come_from_a_seven_joint_robots_limits() {
     use tandem_fri::ConfigError;
-    use tandem_sns::JointLimits;
+    use tandem_sns::JointBounds;
     let lwr4 = LinkConfig::lwr4();
-    let limits: Vec<JointLimits> = (0..JOINTS)
-        .map(|j| JointLimits {
+    let limits: Vec<JointBounds> = (0..JOINTS)
+        .map(|j| JointBounds {
             q_min: lwr4.q_min[j],
             q_max: lwr4.q_max[j],
             v_max: lwr4.v_max[j],

@@ -25,7 +25,7 @@ use tandem_control::handover::{Reader, Writer, handover};
 use tandem_control::runtime::RobotPort;
 use tandem_control::{CommandStream, PortCounters, StepOutput};
 use tandem_model::MAX_DOF;
-use tandem_sns::{GuardError, JointLimits, Verdict};
+use tandem_sns::{GuardError, JointBounds, Verdict};
 
 use crate::convert::JointSample;
 
@@ -76,7 +76,7 @@ impl RosRobot {
     /// states come through the returned writer and whose commands leave through the returned
     /// receiver.
     pub fn new(
-        joint_limits: &[JointLimits],
+        joint_limits: &[JointBounds],
         period: f64,
         limits: PortLimits,
     ) -> Result<(RosRobot, Writer<JointSample>, Receiver<StepOutput>), GuardError> {
@@ -194,7 +194,7 @@ impl RobotPort for RosRobot {
 mod tests {
     use super::*;
 
-    const LIM: JointLimits = JointLimits { q_min: -2.0, q_max: 2.0, v_max: 1.0, a_max: 5.0 };
+    const LIM: JointBounds = JointBounds { q_min: -2.0, q_max: 2.0, v_max: 1.0, a_max: 5.0 };
     const T: f64 = 0.005;
 
     fn port() -> (RosRobot, Writer<JointSample>, Receiver<StepOutput>) {

@@ -6,7 +6,7 @@ use tandem_control::StepOutput;
 use tandem_control::runtime::RobotPort;
 use tandem_ros::convert::JointSample;
 use tandem_ros::port::{PortLimits, RosRobot};
-use tandem_sns::JointLimits;
+use tandem_sns::JointBounds;
 
 #[global_allocator]
 static ALLOCATOR: tandem_testkit::CountingAllocator = tandem_testkit::CountingAllocator;
@@ -14,7 +14,7 @@ static ALLOCATOR: tandem_testkit::CountingAllocator = tandem_testkit::CountingAl
 #[test]
 fn the_robot_port_neither_allocates_nor_blocks() {
     let _serial = tandem_testkit::serial();
-    let lim = JointLimits { q_min: -3.0, q_max: 3.0, v_max: 2.0, a_max: 5.0 };
+    let lim = JointBounds { q_min: -3.0, q_max: 3.0, v_max: 2.0, a_max: 5.0 };
     let limits = PortLimits { max_age: 0.1, max_tracking_error: 0.1 };
     let (mut port, mut state, commands) = RosRobot::new(&[lim; 7], 1e-3, limits).unwrap();
     let (mut q, mut qd) = ([0.0; 7], [0.0; 7]);

@@ -21,7 +21,7 @@ use crate::scenario::CameraSpec;
 
 /// One frame: the job going out (scene and robot at the capture time, seed) and the result
 /// coming back (processed image, noiseless depth), in the same buffers.
-pub struct Frame {
+pub struct FrameJob {
     /// Camera index (scenario order).
     pub camera: usize,
     /// Frame index of its camera (capture time = index / rate).
@@ -44,11 +44,11 @@ pub struct Frame {
     pub truth: Vec<f32>,
 }
 
-impl Frame {
+impl FrameJob {
     /// Empty buffers for a frame of `camera`.
-    pub fn for_camera(index: usize, camera: &Camera) -> Frame {
+    pub fn for_camera(index: usize, camera: &Camera) -> FrameJob {
         let intr = camera.intrinsics();
-        Frame {
+        FrameJob {
             camera: index,
             index: 0,
             capture_time: 0.0,
@@ -69,7 +69,11 @@ struct Pipeline {
 }
 
 impl Pipeline {
-    fn capture(&mut self, frame: &mut Frame, params: &ProcessingParams) -> Result<(), DepthError> {
+    fn capture(
+        &mut self,
+        frame: &mut FrameJob,
+        params: &ProcessingParams,
+    ) -> Result<(), DepthError> {
         let mut rng = Rng::new(frame.seed);
         self.sim.render(&frame.scene, &mut rng, &mut frame.image)?;
         self.sim.swap_truth(&mut frame.truth)?;
@@ -78,12 +82,12 @@ impl Pipeline {
     }
 }
 
-type Done = (Frame, Result<(), DepthError>);
+type Done = (FrameJob, Result<(), DepthError>);
 
 /// The render threads.
 pub struct FrameFarm {
     cameras: Vec<Camera>,
-    jobs: Option<Sender<Frame>>,
+    jobs: Option<Sender<FrameJob>>,
     done: Receiver<Done>,
     /// Frames rendered but not yet asked for (another camera's, or out of order).
     finished: Vec<Done>,
@@ -156,7 +160,7 @@ impl FrameFarm {
         };
         let first = build()?;
         let cameras = first.iter().map(|p| p.sim.camera().clone()).collect();
-        let (job_tx, job_rx) = channel::<Frame>();
+        let (job_tx, job_rx) = channel::<FrameJob>();
         let job_rx = Arc::new(Mutex::new(job_rx));
         let (done_tx, done) = channel::<Done>();
         let mut threads = Vec::new();
@@ -208,7 +212,7 @@ impl FrameFarm {
     }
 
     /// Starts rendering `frame` (its `camera`, `index`, `seed`, `scene` and `robot` filled in).
-    pub fn launch(&mut self, frame: Frame) -> Result<(), DepthError> {
+    pub fn launch(&mut self, frame: FrameJob) -> Result<(), DepthError> {
         if frame.camera >= self.cameras.len() {
             return Err(DepthError::InvalidGeometry("frame of an unknown camera"));
         }
@@ -221,16 +225,25 @@ impl FrameFarm {
     }
 
     /// Waits for frame `index` of `camera` (launched before) and returns it.
-    pub fn collect(&mut self, camera: usize, index: u64) -> Result<Frame, DepthError> {
+    pub fn collect(&mut self, camera: usize, index: u64) -> Result<FrameJob, DepthError> {
         self.take(camera, index, true).map(|f| f.expect("a blocking take returns a frame"))
     }
 
     /// Frame `index` of `camera` if it has been rendered, without waiting.
-    pub fn try_collect(&mut self, camera: usize, index: u64) -> Result<Option<Frame>, DepthError> {
+    pub fn try_collect(
+        &mut self,
+        camera: usize,
+        index: u64,
+    ) -> Result<Option<FrameJob>, DepthError> {
         self.take(camera, index, false)
     }
 
-    fn take(&mut self, camera: usize, index: u64, wait: bool) -> Result<Option<Frame>, DepthError> {
+    fn take(
+        &mut self,
+        camera: usize,
+        index: u64,
+        wait: bool,
+    ) -> Result<Option<FrameJob>, DepthError> {
         loop {
             if let Some(k) =
                 self.finished.iter().position(|(f, _)| f.camera == camera && f.index == index)
@@ -285,8 +298,8 @@ mod tests {
         toml::from_str("position = [2.0, 0.0, 0.8]\nlook_at = [0.0, 0.0, 0.5]").unwrap()
     }
 
-    fn job(farm: &FrameFarm, index: u64, seed: u64) -> Frame {
-        let mut f = Frame::for_camera(0, &farm.cameras()[0]);
+    fn job(farm: &FrameFarm, index: u64, seed: u64) -> FrameJob {
+        let mut f = FrameJob::for_camera(0, &farm.cameras()[0]);
         f.index = index;
         f.seed = seed;
         f.scene.push(Solid::sphere(Vector3::new(0.3, 0.0, 0.5), 0.2));
@@ -312,7 +325,7 @@ mod tests {
         for i in 0..8 {
             farm.launch(job(&farm, i, frame_seed(1, 0, i))).unwrap();
         }
-        let frames: Vec<Frame> = (0..8).rev().map(|i| farm.collect(0, i).unwrap()).collect();
+        let frames: Vec<FrameJob> = (0..8).rev().map(|i| farm.collect(0, i).unwrap()).collect();
         farm.launch(job(&farm, 3, frame_seed(1, 0, 3))).unwrap();
         let again = loop {
             // Without waiting: nothing until it is rendered, then the frame once.

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use tandem_control::runtime::RobotPort;
 use tandem_control::{CommandStream, PortCounters, StepOutput};
-use tandem_sns::{GuardError, JointLimits, Verdict};
+use tandem_sns::{GuardError, JointBounds, Verdict};
 
 use crate::robot::SimRobot;
 
@@ -24,7 +24,7 @@ pub struct SimRobotPort {
 impl SimRobotPort {
     /// Wraps `robot`, whose joints have `limits` (the controller's), at `period` (s); the
     /// command stream starts where the robot is, at rest.
-    pub fn new(robot: SimRobot, limits: &[JointLimits], period: f64) -> Result<Self, GuardError> {
+    pub fn new(robot: SimRobot, limits: &[JointBounds], period: f64) -> Result<Self, GuardError> {
         let mut stream = CommandStream::new(limits, period)?;
         let rest = [0.0; tandem_model::MAX_DOF];
         stream.sync(robot.q(), &rest[..robot.q().len()])?;

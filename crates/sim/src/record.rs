@@ -144,7 +144,7 @@ impl Row {
 /// A kept depth frame, in millimetres (0 = no reading), binned 2 × 2 (the top-left pixel of
 /// each block) to keep recordings small, for the recording.
 #[derive(Debug, Clone)]
-pub struct Frame {
+pub struct RecordedFrame {
     /// Capture time \[s\].
     pub t: f64,
     /// Width \[px\].
@@ -155,9 +155,9 @@ pub struct Frame {
     pub mm: Vec<u16>,
 }
 
-impl Frame {
+impl RecordedFrame {
     /// A frame from a processed image.
-    pub fn from_image(t: f64, image: &DepthImage) -> Frame {
+    pub fn from_image(t: f64, image: &DepthImage) -> RecordedFrame {
         let (w, h) = (image.width() / 2, image.height() / 2);
         let mut mm = Vec::with_capacity((w * h) as usize);
         for v in (0..2 * h).step_by(2) {
@@ -170,7 +170,7 @@ impl Frame {
                 });
             }
         }
-        Frame { t, width: w, height: h, mm }
+        RecordedFrame { t, width: w, height: h, mm }
     }
 }
 
@@ -202,7 +202,7 @@ pub struct Record {
     /// `gt_names.len()` values per row.
     pub gt: Vec<f64>,
     /// Kept depth frames of camera 0.
-    pub frames: Vec<Frame>,
+    pub frames: Vec<RecordedFrame>,
     /// Bound violations the robot counted.
     pub violations: Violations,
     /// Cycles in which the robot port's command guard replaced the command by braking.

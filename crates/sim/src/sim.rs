@@ -26,9 +26,9 @@ use tandem_depth::{DepthImage, DistanceEngine, ProcessingParams};
 use tandem_model::{KinematicsData, MAX_DOF, forward_kinematics};
 use tandem_sns::Verdict;
 
-use crate::frames::{Frame, FrameFarm, Placement};
+use crate::frames::{FrameFarm, FrameJob, Placement};
 use crate::geometry::Solid;
-use crate::record::{Frame as RecordFrame, Record, Row};
+use crate::record::{Record, RecordedFrame, Row};
 use crate::rng::Rng;
 use crate::robot::SimRobot;
 use crate::scenario::{FaultKind, Scenario};
@@ -95,11 +95,11 @@ struct CameraSlot {
     /// Frames rendering, in capture order.
     pending: std::collections::VecDeque<u64>,
     /// The frame the controller reads (the last delivered).
-    current: Option<Frame>,
+    current: Option<FrameJob>,
     /// Changes with every delivery ([`LatestFrame::version`]).
     version: u64,
     /// Buffers for the next launches.
-    spare: Vec<Frame>,
+    spare: Vec<FrameJob>,
     /// A frame of the wrong size (fault injection).
     wrong: DepthImage,
     wrong_active: bool,
@@ -202,7 +202,7 @@ impl Simulation {
                 pending: Default::default(),
                 current: None,
                 version: 0,
-                spare: (0..buffers).map(|_| Frame::for_camera(i, cam)).collect(),
+                spare: (0..buffers).map(|_| FrameJob::for_camera(i, cam)).collect(),
                 wrong: DepthImage::new(intr.width / 2, intr.height / 2)?,
                 wrong_active: false,
             });
@@ -545,7 +545,7 @@ impl Simulation {
                     // dropped, as a camera driver drops frames its consumer is behind on (no
                     // allocation in the loop, no backlog that grows).
                     None if self.options.real_time => continue,
-                    None => Frame::for_camera(ci, &self.farm.cameras()[ci]),
+                    None => FrameJob::for_camera(ci, &self.farm.cameras()[ci]),
                 };
                 // Where the robot was at the capture time: rendered there (the world), and
                 // removed from the frame there (the perception stage, from the same history).
@@ -595,7 +595,7 @@ impl Simulation {
                 let wrong = self.fault(FaultKind::WrongSizeFrame, tc, Some(ci));
                 let keep = self.options.keep_frame_every;
                 if ci == 0 && keep > 0 && index % keep as u64 == 0 && !self.options.live {
-                    self.record.frames.push(RecordFrame::from_image(tc, &frame.image));
+                    self.record.frames.push(RecordedFrame::from_image(tc, &frame.image));
                 }
                 let cam = &mut self.cameras[ci];
                 cam.pending.pop_front();
@@ -685,7 +685,7 @@ pub const MAX_CAMERAS: usize = tandem_control::runtime::MAX_CAMERAS;
 /// Whether world point `p` is what `camera` saw at its pixel in `frame`: the noiseless
 /// render is within 2 cm of its depth (nothing in front) and the processed frame kept a
 /// reading there (not removed as robot or speckle, not shadowed).
-fn visible(camera: &tandem_depth::Camera, frame: &Frame, p: &Vector3<f64>) -> bool {
+fn visible(camera: &tandem_depth::Camera, frame: &FrameJob, p: &Vector3<f64>) -> bool {
     let pc = camera.world_to_cam(p);
     if pc.z <= 0.0 {
         return false;

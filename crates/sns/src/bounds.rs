@@ -31,7 +31,7 @@
 
 /// One joint's limits (SI units: rad, rad/s, rad/s²).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct JointLimits {
+pub struct JointBounds {
     /// Lower position limit.
     pub q_min: f64,
     /// Upper position limit.
@@ -82,7 +82,7 @@ fn viable_speed(a: f64, t: f64, dist: f64) -> Option<f64> {
 /// `v_extra = (v_lo, v_hi)` are the collision-avoidance velocity bounds ((23); pass
 /// `(−∞, ∞)` for none).
 pub fn acceleration_box(
-    lim: &JointLimits,
+    lim: &JointBounds,
     q: f64,
     qd: f64,
     period: f64,
@@ -176,7 +176,7 @@ pub fn acceleration_box(
 /// collision-avoidance velocity bounds. Returns `false` (and leaves `out` untouched) when the
 /// slice lengths disagree.
 pub fn shape_acceleration_box(
-    limits: &[JointLimits],
+    limits: &[JointBounds],
     q: &[f64],
     qd: &[f64],
     period: f64,

@@ -3,7 +3,7 @@
 //!
 //! The guard sees only the stream of commands it let out, never a measurement: with `p_k` the
 //! last command sent, `w_k = p_k − p_{k−1}` its step, `T` the period and per joint the limits
-//! `[q_min, q_max]`, `V`, `A` ([`JointLimits`]), a proposal `x` passes when, for every joint,
+//! `[q_min, q_max]`, `V`, `A` ([`JointBounds`]), a proposal `x` passes when, for every joint,
 //!
 //! * (G1) `x` is finite and `q_min ≤ x ≤ q_max` (a command already outside — a robot started
 //!   outside its limits — may stay where it is or move inward, never outward);
@@ -23,7 +23,7 @@
 //! The guard starts (and re-starts, after a port re-synchronises to the robot) from a state
 //! given by [`CommandGuard::reset`]. It never allocates.
 
-use crate::bounds::JointLimits;
+use crate::bounds::JointBounds;
 use crate::problem::MAX_JOINTS;
 
 /// Relative rounding slack of the checks.
@@ -127,7 +127,7 @@ pub enum GuardError {
 #[derive(Debug, Clone)]
 pub struct CommandGuard {
     n: usize,
-    limits: [JointLimits; MAX_JOINTS],
+    limits: [JointBounds; MAX_JOINTS],
     period: f64,
     last: [f64; MAX_JOINTS],
     step: [f64; MAX_JOINTS],
@@ -150,7 +150,7 @@ pub fn braking_distance(w: f64, c: f64) -> f64 {
 impl CommandGuard {
     /// A guard for joints with `limits` at `period` (s); it needs a [`Self::reset`] before the
     /// first command.
-    pub fn new(limits: &[JointLimits], period: f64) -> Result<Self, GuardError> {
+    pub fn new(limits: &[JointBounds], period: f64) -> Result<Self, GuardError> {
         let n = limits.len();
         if n == 0 || n > MAX_JOINTS {
             return Err(GuardError::Joints { got: n });
@@ -194,7 +194,7 @@ impl CommandGuard {
     }
 
     /// The limits of joint `j`.
-    pub fn limits(&self, j: usize) -> &JointLimits {
+    pub fn limits(&self, j: usize) -> &JointBounds {
         &self.limits[j]
     }
 
@@ -359,7 +359,7 @@ fn viable_step(w: f64, c: f64, room: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const LIM: JointLimits = JointLimits { q_min: -1.0, q_max: 1.0, v_max: 2.0, a_max: 10.0 };
+    const LIM: JointBounds = JointBounds { q_min: -1.0, q_max: 1.0, v_max: 2.0, a_max: 10.0 };
     const T: f64 = 0.01;
 
     fn guard(q: f64, qd: f64) -> CommandGuard {
@@ -466,7 +466,7 @@ mod tests {
     #[test]
     fn bad_construction_and_state_are_typed_errors() {
         assert_eq!(CommandGuard::new(&[], T).err(), Some(GuardError::Joints { got: 0 }));
-        let bad = JointLimits { v_max: 0.0, ..LIM };
+        let bad = JointBounds { v_max: 0.0, ..LIM };
         assert_eq!(CommandGuard::new(&[LIM, bad], T).err(), Some(GuardError::Limits { joint: 1 }));
         assert!(matches!(CommandGuard::new(&[LIM], f64::NAN), Err(GuardError::Period(_))));
         let mut g = CommandGuard::new(&[LIM], T).unwrap();

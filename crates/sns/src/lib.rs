@@ -24,7 +24,7 @@ mod problem;
 pub mod problem_file;
 mod solver;
 
-pub use bounds::{BoxStatus, JointBox, JointLimits, acceleration_box, shape_acceleration_box};
+pub use bounds::{BoxStatus, JointBounds, JointBox, acceleration_box, shape_acceleration_box};
 pub use guard::{
     Breach, CommandGuard, GuardBreach, GuardError, GuardStats, Verdict, braking_distance,
 };

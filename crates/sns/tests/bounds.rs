@@ -7,12 +7,12 @@
 mod common;
 
 use common::{Rng, cases};
-use tandem_sns::{BoxStatus, JointLimits, acceleration_box};
+use tandem_sns::{BoxStatus, JointBounds, acceleration_box};
 
 const T: f64 = 0.005;
 
-fn lim() -> JointLimits {
-    JointLimits { q_min: -2.0, q_max: 2.5, v_max: 2.0, a_max: 5.0 }
+fn lim() -> JointBounds {
+    JointBounds { q_min: -2.0, q_max: 2.5, v_max: 2.0, a_max: 5.0 }
 }
 
 fn step(q: f64, qd: f64, a: f64) -> (f64, f64) {
@@ -143,7 +143,7 @@ fn bad_input_gives_a_finite_box() {
         assert_eq!(b.status, BoxStatus::BadInput);
         assert!(b.lower.is_finite() && b.upper.is_finite() && b.lower <= b.upper && b.brake == 0.0);
     }
-    let bad = JointLimits { a_max: f64::NAN, ..l };
+    let bad = JointBounds { a_max: f64::NAN, ..l };
     let b = acceleration_box(&bad, 0.0, 0.0, T, (f64::NEG_INFINITY, f64::INFINITY));
     assert_eq!((b.status, b.lower, b.upper), (BoxStatus::BadInput, 0.0, 0.0));
 }

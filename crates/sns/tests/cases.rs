@@ -9,7 +9,7 @@ mod common;
 use common::lp_scale;
 use nalgebra::DMatrix;
 use tandem_sns::{
-    FixedProblem, FixedWorkspace, InputError, JointLimits, LevelStatus, SolverOptions, Status,
+    FixedProblem, FixedWorkspace, InputError, JointBounds, LevelStatus, SolverOptions, Status,
     acceleration_box, solve,
 };
 
@@ -140,7 +140,7 @@ fn boxes_excluding_zero() {
 #[test]
 fn braking_near_position_limit() {
     let t = 0.005;
-    let lim = JointLimits { q_min: -1.0, q_max: 1.0, v_max: 2.0, a_max: 10.0 };
+    let lim = JointBounds { q_min: -1.0, q_max: 1.0, v_max: 2.0, a_max: 10.0 };
     let (q, qd) = (1.0 - 4.0 / 20.0 - 0.005, 2.0);
     let jb = [
         acceleration_box(&lim, q, qd, t, (f64::NEG_INFINITY, f64::INFINITY)),

@@ -10,7 +10,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, Matrix4, Vector3};
 use tandem_sns::{
-    FixedProblem, FixedWorkspace, JointBox, JointLimits, SolverOptions, Status,
+    FixedProblem, FixedWorkspace, JointBounds, JointBox, SolverOptions, Status,
     shape_acceleration_box, solve,
 };
 
@@ -58,11 +58,11 @@ fn fk(q: &[f64]) -> (Vector3<f64>, DMatrix<f64>) {
     (p, j)
 }
 
-fn limits() -> [JointLimits; 7] {
+fn limits() -> [JointBounds; 7] {
     let deg = PI / 180.0;
     let qlim = [170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0];
     let vlim = [110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0];
-    std::array::from_fn(|i| JointLimits {
+    std::array::from_fn(|i| JointBounds {
         q_min: -qlim[i] * deg,
         q_max: qlim[i] * deg,
         v_max: vlim[i] * deg,

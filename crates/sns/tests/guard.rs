@@ -4,7 +4,7 @@
 //! integrated as the step does) is never touched.
 
 use proptest::prelude::*;
-use tandem_sns::{CommandGuard, JointLimits, Verdict, acceleration_box, braking_distance};
+use tandem_sns::{CommandGuard, JointBounds, Verdict, acceleration_box, braking_distance};
 
 #[derive(Debug, Clone)]
 enum Proposal {
@@ -27,9 +27,9 @@ fn proposal() -> impl Strategy<Value = Proposal> {
     ]
 }
 
-fn limits() -> impl Strategy<Value = JointLimits> {
+fn limits() -> impl Strategy<Value = JointBounds> {
     (-3.0f64..0.0, 0.05f64..3.0, 0.2f64..4.0, 1.0f64..30.0).prop_map(|(lo, span, v, a)| {
-        JointLimits { q_min: lo, q_max: lo + span, v_max: v, a_max: a }
+        JointBounds { q_min: lo, q_max: lo + span, v_max: v, a_max: a }
     })
 }
 

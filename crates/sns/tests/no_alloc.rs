@@ -4,7 +4,7 @@
 
 use nalgebra::DMatrix;
 use tandem_sns::{
-    DynProblem, DynWorkspace, FixedProblem, FixedWorkspace, JointBox, JointLimits, SolverOptions,
+    DynProblem, DynWorkspace, FixedProblem, FixedWorkspace, JointBounds, JointBox, SolverOptions,
     shape_acceleration_box, solve,
 };
 
@@ -18,7 +18,7 @@ fn jac(seed: f64, m: usize) -> DMatrix<f64> {
 #[test]
 fn solve_and_box_shaping_do_not_allocate() {
     let opts = SolverOptions::default();
-    let lim = [JointLimits { q_min: -2.0, q_max: 2.0, v_max: 2.0, a_max: 5.0 }; 7];
+    let lim = [JointBounds { q_min: -2.0, q_max: 2.0, v_max: 2.0, a_max: 5.0 }; 7];
     let mut boxes =
         [JointBox { lower: 0.0, upper: 0.0, brake: 0.0, status: tandem_sns::BoxStatus::Ok }; 7];
     let mut fixed = FixedProblem::new(7).unwrap();

@@ -2,7 +2,7 @@
 #![allow(dead_code)] // each test binary uses a different part
 
 use nalgebra::Vector3;
-use tandem_depth::{Camera, Capsule, ControlPoint, DepthImage, render_capsules};
+use tandem_depth::{Ball, Camera, Capsule, DepthImage, render_capsules};
 
 /// xorshift64* — deterministic, dependency-free.
 pub struct Rng(u64);
@@ -55,22 +55,22 @@ pub fn person() -> Vec<Capsule> {
 
 /// The 9 control points of a bent arm (docs/equations.md I19: 4 on the upper arm, 4 on the forearm,
 /// 1 at the tool tip), base at 1.2 m below and 1.5 m in front of the camera.
-pub fn arm_points() -> Vec<ControlPoint> {
+pub fn arm_points() -> Vec<Ball> {
     let v = Vector3::new;
     let (shoulder, elbow, wrist, tip) =
         (v(-0.3, 0.9, 1.5), v(-0.3, 0.5, 1.5), v(-0.05, 0.3, 1.4), v(0.05, 0.25, 1.35));
     let mut pts = Vec::new();
     for (a, b) in [(shoulder, elbow), (elbow, wrist)] {
         for k in 1..=4 {
-            pts.push(ControlPoint { p_world: a + (b - a) * (k as f64 / 4.0), radius: 0.07 });
+            pts.push(Ball { p_world: a + (b - a) * (k as f64 / 4.0), radius: 0.07 });
         }
     }
-    pts.push(ControlPoint { p_world: tip, radius: 0.04 });
+    pts.push(Ball { p_world: tip, radius: 0.04 });
     pts
 }
 
 /// `n` control points spread evenly along the arm of [`arm_points`] (shoulder → tool tip).
-pub fn arm_points_n(n: usize) -> Vec<ControlPoint> {
+pub fn arm_points_n(n: usize) -> Vec<Ball> {
     let nine = arm_points();
     let path: Vec<Vector3<f64>> = std::iter::once(Vector3::new(-0.3, 0.9, 1.5))
         .chain(nine.iter().map(|c| c.p_world))
@@ -79,10 +79,7 @@ pub fn arm_points_n(n: usize) -> Vec<ControlPoint> {
         .map(|k| {
             let s = k as f64 / n as f64 * (path.len() - 1) as f64;
             let i = (s.floor() as usize).min(path.len() - 2);
-            ControlPoint {
-                p_world: path[i] + (path[i + 1] - path[i]) * (s - i as f64),
-                radius: 0.07,
-            }
+            Ball { p_world: path[i] + (path[i + 1] - path[i]) * (s - i as f64), radius: 0.07 }
         })
         .collect()
 }
@@ -115,7 +112,7 @@ pub struct Reference {
 pub fn reference(
     cameras: &[Camera],
     frames: &[&DepthImage],
-    p: &ControlPoint,
+    p: &Ball,
     rho: f64,
     frustum: bool,
 ) -> Reference {

@@ -2,7 +2,7 @@
 //! `solve_times` example (the example includes this file with `#[path]`).
 
 use nalgebra::SMatrix;
-use tandem_sns::{FixedProblem, JointLimits, acceleration_box};
+use tandem_sns::{FixedProblem, JointBounds, acceleration_box};
 
 struct Rng(u64);
 impl Rng {
@@ -23,7 +23,7 @@ impl Rng {
 pub fn problems<const M: usize>(count: usize, secondary: bool) -> Vec<FixedProblem> {
     let mut rng = Rng(42);
     let deg = std::f64::consts::PI / 180.0;
-    let lim = JointLimits {
+    let lim = JointBounds {
         q_min: -120.0 * deg,
         q_max: 120.0 * deg,
         v_max: 110.0 * deg,

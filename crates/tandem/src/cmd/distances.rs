@@ -7,7 +7,7 @@ use anyhow::Context;
 use serde_json::{Value, json};
 use tandem_depth::nalgebra::Vector3;
 use tandem_depth::{
-    Camera, Capsule, ControlPoint, DepthImage, DistanceParams, PointDistance, ProcessingParams,
+    Ball, Camera, Capsule, DepthImage, DistanceParams, PointDistance, ProcessingParams,
     SpeckleParams,
 };
 
@@ -52,7 +52,7 @@ pub struct Args {
 }
 
 /// The robot's collision capsules and control points (world frame) at `q`.
-fn robot_at(spec: &str, q: &str) -> anyhow::Result<(Vec<Capsule>, Vec<ControlPoint>)> {
+fn robot_at(spec: &str, q: &str) -> anyhow::Result<(Vec<Capsule>, Vec<Ball>)> {
     use tandem_model::{KinematicsData, RobotModel, forward_kinematics};
     let model = RobotModel::load(spec).with_context(|| format!("loading robot `{spec}`"))?;
     let q: Vec<f64> = q
@@ -73,7 +73,7 @@ fn robot_at(spec: &str, q: &str) -> anyhow::Result<(Vec<Capsule>, Vec<ControlPoi
         .control_points
         .iter()
         .zip(data.control_points())
-        .map(|(cp, k)| ControlPoint { p_world: k.p_world, radius: cp.radius })
+        .map(|(cp, k)| Ball { p_world: k.p_world, radius: cp.radius })
         .collect();
     Ok((capsules, points))
 }
@@ -90,10 +90,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     image
         .decode_tum_png(&bytes, camera.range())
         .with_context(|| format!("decoding {}", args.depth.display()))?;
-    let mut points: Vec<ControlPoint> = args
+    let mut points: Vec<Ball> = args
         .points
         .chunks_exact(3)
-        .map(|p| ControlPoint { p_world: Vector3::new(p[0], p[1], p[2]), radius: args.radius })
+        .map(|p| Ball { p_world: Vector3::new(p[0], p[1], p[2]), radius: args.radius })
         .collect();
     let robot = match (&args.robot, &args.q) {
         (Some(spec), Some(q)) => {
@@ -123,7 +123,7 @@ pub fn print_distances(
     image: &mut DepthImage,
     robot: &[Capsule],
     processing: &ProcessingParams,
-    points: &[ControlPoint],
+    points: &[Ball],
     params: &DistanceParams,
 ) -> anyhow::Result<()> {
     let results = tandem_depth::inspect_frame(camera, image, robot, processing, points, params)?;
@@ -135,7 +135,7 @@ pub fn print_distances(
 
 /// `{"point":[3],"d_min":m|null,"nearest":[3]|null,"u_min":[3]|null,"u_mean":[3]|null,"h":n,"f":x}`,
 /// keys in this order.
-fn to_json(p: &ControlPoint, r: &PointDistance) -> String {
+fn to_json(p: &Ball, r: &PointDistance) -> String {
     let v = |x: &Vector3<f64>| json!([x.x, x.y, x.z]);
     let fields: [(&str, Value); 7] = [
         ("point", v(&p.p_world)),
