@@ -28,6 +28,9 @@ fuzz_target!(|data: &[u8]| {
             Ok(true) => {}
             _ => break,
         }
-        assert!(sim.robot_q().iter().all(|q| q.is_finite()), "{:?}", sim.robot_q());
+        // The state the cycle stepped from and the command it produced stay finite.
+        let d = sim.controller().diagnostics();
+        let (q, qdd) = (&d.q[..d.n], &d.qdd[..d.n]);
+        assert!(q.iter().chain(qdd).all(|x| x.is_finite()), "{q:?} {qdd:?}");
     }
 });

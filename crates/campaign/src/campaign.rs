@@ -131,7 +131,7 @@ pub fn evaluate(
 ) -> Result<Evaluation, tandem_sim::SimError> {
     let options = RunOptions { keep_frame_every: 0, ..RunOptions::default() };
     let record = tandem_sim::run(scenario, &options)?;
-    let world = tandem_sim::World::new(scenario).map_err(tandem_sim::SimError::Scenario)?;
+    let world = tandem_sim::World::new(scenario)?;
     let summary = Summary::of(&record);
     let events = crate::attribution::events(&world, &record, near_contact_m);
     let faults = fault_outcomes(scenario, &record, braking_time(&world.model));

@@ -184,6 +184,10 @@ pub enum ParamError {
         /// The robot's control points, comma-separated.
         known: String,
     },
+    /// The TOML text does not parse, or names an unknown key (the parser's message, with the
+    /// line).
+    #[error("controller parameters: {0}")]
+    Toml(String),
 }
 
 impl ParamError {
@@ -192,6 +196,7 @@ impl ParamError {
         match self {
             ParamError::Range { name, .. } => name,
             ParamError::UnknownControlPoint { .. } => "ee_point",
+            ParamError::Toml(_) => "",
         }
     }
 }
@@ -293,9 +298,10 @@ impl ControllerParams {
     }
 
     /// Parses a TOML table of parameters (unknown keys are errors, with the line).
-    pub fn from_toml_str(text: &str) -> Result<Self, String> {
-        let p: ControllerParams = toml::from_str(text).map_err(|e| e.to_string())?;
-        p.validate().map_err(|e| e.to_string())?;
+    pub fn from_toml_str(text: &str) -> Result<Self, ParamError> {
+        let p: ControllerParams =
+            toml::from_str(text).map_err(|e| ParamError::Toml(e.to_string()))?;
+        p.validate()?;
         Ok(p)
     }
 }

@@ -134,6 +134,37 @@ pub struct Runtime {
 /// The most cameras the runtime hands to the step.
 pub const MAX_CAMERAS: usize = 8;
 
+/// Why a control loop could not be set up or started.
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    /// More cameras than the loop hands to the step.
+    #[error("{cameras} cameras; at most {MAX_CAMERAS}")]
+    TooManyCameras {
+        /// The cameras asked for.
+        cameras: usize,
+    },
+    /// The depth frames' size is refused.
+    #[error("depth frame size: {0}")]
+    FrameSize(#[from] tandem_depth::DepthError),
+    /// The controller's period gives a rate outside [`RATE_RANGE`].
+    #[error("control rate {rate} Hz outside {RATE_RANGE:?}")]
+    Rate {
+        /// The rate (Hz).
+        rate: f64,
+    },
+    /// The system refused the loop thread's scheduling (`SCHED_FIFO`, the CPU).
+    #[error("control thread ({scheduling}): {error}")]
+    Scheduling {
+        /// What was asked for.
+        scheduling: String,
+        /// The refusal.
+        error: tandem_rt::RtError,
+    },
+    /// The loop thread could not be started, or ended before its first cycle.
+    #[error("the control thread could not start: {0}")]
+    Thread(String),
+}
+
 /// Rates the runtime accepts (Hz).
 pub const RATE_RANGE: (f64, f64) = (100.0, 1000.0);
 
@@ -159,11 +190,11 @@ pub fn hand_overs(
     controller: &Controller,
     cameras: usize,
     (width, height): (u32, u32),
-) -> Result<(LoopEnds, RuntimeIo), String> {
+) -> Result<(LoopEnds, RuntimeIo), RuntimeError> {
     if cameras > MAX_CAMERAS {
-        return Err(format!("{cameras} cameras; at most {MAX_CAMERAS}"));
+        return Err(RuntimeError::TooManyCameras { cameras });
     }
-    let blank = DepthImage::new(width, height).map_err(|e| e.to_string())?;
+    let blank = DepthImage::new(width, height)?;
     let (head_w, head_r) = handover(None);
     let (depth_w, depth_r) = handover(DepthFrames {
         frames: vec![blank; cameras],
@@ -276,7 +307,7 @@ impl PacedController {
         controller: Controller,
         cameras: usize,
         size: (u32, u32),
-    ) -> Result<(PacedController, RuntimeIo), String> {
+    ) -> Result<(PacedController, RuntimeIo), RuntimeError> {
         let (ends, io) = hand_overs(&controller, cameras, size)?;
         Ok((PacedController { controller, ends }, io))
     }
@@ -332,7 +363,7 @@ impl Runtime {
         robot: R,
         cameras: usize,
         size: (u32, u32),
-    ) -> Result<(Runtime, RuntimeIo), String> {
+    ) -> Result<(Runtime, RuntimeIo), RuntimeError> {
         Self::start_scheduled(controller, robot, cameras, size, Scheduling::default())
     }
 
@@ -344,11 +375,11 @@ impl Runtime {
         cameras: usize,
         size: (u32, u32),
         scheduling: Scheduling,
-    ) -> Result<(Runtime, RuntimeIo), String> {
+    ) -> Result<(Runtime, RuntimeIo), RuntimeError> {
         let period = controller.params().period;
         let rate = 1.0 / period;
         if !(RATE_RANGE.0..=RATE_RANGE.1).contains(&rate) {
-            return Err(format!("control rate {rate} Hz outside {RATE_RANGE:?}"));
+            return Err(RuntimeError::Rate { rate });
         }
         let (mut ends, io) = hand_overs(&controller, cameras, size)?;
         let stop = Arc::new(AtomicBool::new(false));
@@ -391,14 +422,16 @@ impl Runtime {
                 }
                 controller
             })
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| RuntimeError::Thread(e.to_string()))?;
         match scheduled.recv() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => {
+            Ok(Err(error)) => {
                 let _ = thread.join();
-                return Err(format!("control thread ({}): {e}", scheduling.describe()));
+                return Err(RuntimeError::Scheduling { scheduling: scheduling.describe(), error });
             }
-            Err(_) => return Err("the control thread ended before its first cycle".into()),
+            Err(_) => {
+                return Err(RuntimeError::Thread("it ended before its first cycle".into()));
+            }
         }
         Ok((Runtime { stop, thread: Some(thread), stats, start }, io))
     }

@@ -179,6 +179,7 @@ fn the_loop_thread_runs_where_it_is_asked_or_does_not_start() {
         Runtime::start_scheduled(c, r, 0, (1, 1), nowhere)
     }
     .err()
-    .unwrap();
+    .unwrap()
+    .to_string();
     assert!(e.contains("CPU 100000") && e.contains("pinning"), "{e}");
 }

@@ -140,13 +140,40 @@ impl<C: CycleStep> JointCommandSource for CycleSource<C> {
     }
 }
 
+/// Why a link thread could not start, or how it ended.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkThreadError {
+    /// The link's bounds are refused.
+    #[error(transparent)]
+    Config(#[from] crate::link::ConfigError),
+    /// The address cannot be bound, or the socket failed while the link ran.
+    #[error("{what}: {error}")]
+    Socket {
+        /// What was being done (`binding ADDR`, `the link`).
+        what: String,
+        /// The system's error.
+        error: std::io::Error,
+    },
+    /// The system refused the thread's scheduling (`SCHED_FIFO`, the CPU).
+    #[error("link thread ({scheduling}): {error}")]
+    Scheduling {
+        /// What was asked for.
+        scheduling: String,
+        /// The refusal.
+        error: tandem_rt::RtError,
+    },
+    /// The thread could not be started, ended before it started, panicked or was joined.
+    #[error("the link thread {0}")]
+    Thread(&'static str),
+}
+
 /// A link on its own thread, stepping a [`CycleStep`] once per measurement packet: the FRI
 /// counterpart of the control loop's timed runtime (a ROS 2 node's or an operator interface's
 /// controller on a KRC).
 pub struct LinkThread<C: CycleStep> {
     handle: RunnerHandle,
     local: SocketAddr,
-    thread: Option<JoinHandle<Result<CycleSource<C>, String>>>,
+    thread: Option<JoinHandle<Result<CycleSource<C>, LinkThreadError>>>,
 }
 
 impl<C: CycleStep + Send + 'static> LinkThread<C> {
@@ -159,28 +186,33 @@ impl<C: CycleStep + Send + 'static> LinkThread<C> {
         listen: SocketAddr,
         scheduling: Scheduling,
         make: impl FnOnce(RunnerHandle) -> C,
-    ) -> Result<Self, String> {
-        let link = Link::new(config).map_err(|e| e.to_string())?;
-        let mut runner =
-            Runner::bind(listen, link).map_err(|e| format!("binding {listen}: {e}"))?;
-        let local = runner.local_addr().map_err(|e| e.to_string())?;
+    ) -> Result<Self, LinkThreadError> {
+        let link = Link::new(config)?;
+        let socket = |what: String| move |error| LinkThreadError::Socket { what, error };
+        let mut runner = Runner::bind(listen, link).map_err(socket(format!("binding {listen}")))?;
+        let local = runner.local_addr().map_err(socket(format!("binding {listen}")))?;
         let handle = runner.handle();
         let mut source = CycleSource::new(make(handle.clone()));
         let (scheduled_tx, scheduled) = std::sync::mpsc::sync_channel(1);
         let thread = std::thread::Builder::new()
             .name("tandem-fri-link".into())
             .spawn(move || {
-                let applied = scheduling.apply_to_current_thread().map_err(|e| e.to_string());
-                let _ = scheduled_tx.send(applied.clone());
-                applied?;
-                runner.run(&mut source).map_err(|e| e.to_string())?;
+                if let Err(e) = scheduling.apply_to_current_thread() {
+                    let _ = scheduled_tx.send(Err(e));
+                    return Err(LinkThreadError::Thread("was refused its scheduling"));
+                }
+                let _ = scheduled_tx.send(Ok(()));
+                runner.run(&mut source).map_err(socket("the link".into()))?;
                 Ok(source)
             })
-            .map_err(|e| e.to_string())?;
+            .map_err(|_| LinkThreadError::Thread("could not be started"))?;
         match scheduled.recv() {
             Ok(Ok(())) => Ok(LinkThread { handle, local, thread: Some(thread) }),
-            Ok(Err(e)) => Err(format!("link thread ({}): {e}", scheduling.describe())),
-            Err(_) => Err("the link thread ended before it started".into()),
+            Ok(Err(error)) => {
+                let _ = thread.join();
+                Err(LinkThreadError::Scheduling { scheduling: scheduling.describe(), error })
+            }
+            Err(_) => Err(LinkThreadError::Thread("ended before it started")),
         }
     }
 
@@ -200,10 +232,10 @@ impl<C: CycleStep + Send + 'static> LinkThread<C> {
     }
 
     /// Stops the link if it runs and returns what it stepped, or why it ended.
-    pub fn stop(mut self) -> Result<CycleSource<C>, String> {
+    pub fn stop(mut self) -> Result<CycleSource<C>, LinkThreadError> {
         self.handle.stop();
-        let thread = self.thread.take().ok_or("the link thread was already joined")?;
-        thread.join().map_err(|_| "the link thread panicked".to_owned())?
+        let thread = self.thread.take().ok_or(LinkThreadError::Thread("was already joined"))?;
+        thread.join().map_err(|_| LinkThreadError::Thread("panicked"))?
     }
 }
 

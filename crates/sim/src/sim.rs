@@ -53,6 +53,9 @@ pub enum SimError {
     /// The command guard could not be built or started.
     #[error("command guard: {0}")]
     Guard(#[from] tandem_sns::GuardError),
+    /// The control loop's hand-overs could not be made.
+    #[error("control loop: {0}")]
+    Loop(#[from] tandem_control::runtime::RuntimeError),
 }
 
 /// Options of one run.
@@ -157,7 +160,7 @@ pub struct Simulation {
 impl Simulation {
     /// Builds the world, the sensors, the controller and the robot of `scenario`.
     pub fn new(scenario: &Scenario, options: &RunOptions) -> Result<Simulation, SimError> {
-        let world = World::new(scenario).map_err(SimError::Scenario)?;
+        let world = World::new(scenario)?;
         let model = world.model.clone();
         let n = model.dof();
         let params = scenario.controller.clone();
@@ -222,8 +225,7 @@ impl Simulation {
             let i = c.intrinsics();
             (i.width, i.height)
         });
-        let (ends, io) =
-            hand_overs(&controller, scenario.camera.len(), size).map_err(SimError::Scenario)?;
+        let (ends, io) = hand_overs(&controller, scenario.camera.len(), size)?;
         let command = OperatorCommand {
             seq: 0,
             mode: controller.requested_mode(),

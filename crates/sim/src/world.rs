@@ -114,9 +114,9 @@ pub fn shape_solid(s: &Shape) -> Solid {
 
 impl World {
     /// The world of a validated scenario.
-    pub fn new(scenario: &Scenario) -> Result<World, String> {
-        let model =
-            RobotModel::builtin(&scenario.robot.name).map_err(|e| format!("robot.name: {e}"))?;
+    pub fn new(scenario: &Scenario) -> Result<World, crate::SimError> {
+        let model = RobotModel::builtin(&scenario.robot.name)
+            .map_err(|e| crate::SimError::Scenario(format!("robot.name: {e}")))?;
         // Body j + 1 follows joint j of the chain: bodies up to the shoulder joint's index are
         // moved by the joints before the shoulder only.
         let moving_shapes = (0..model.collision.len())

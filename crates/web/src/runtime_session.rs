@@ -191,7 +191,7 @@ pub fn operator_origin(scenario: &tandem_sim::Scenario) -> nalgebra::Vector3<f64
 /// runtime, with the simulated robot as the robot port and no obstacle sensing
 /// ([`tandem_control::Perception::Disabled`]: never near a person).
 pub fn dry_run(scenario: &tandem_sim::Scenario) -> Result<RuntimeSession, String> {
-    let world = World::new(scenario)?;
+    let world = World::new(scenario).map_err(|e| e.to_string())?;
     let model = world.model.clone();
     let params = scenario.controller.clone();
     let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
@@ -205,7 +205,7 @@ pub fn dry_run(scenario: &tandem_sim::Scenario) -> Result<RuntimeSession, String
     .map_err(|e| e.to_string())?;
     let port = tandem_sim::live::SimRobotPort::new(robot, controller.joint_limits(), params.period)
         .map_err(|e| e.to_string())?;
-    let (runtime, io) = Runtime::start(controller, port, 0, (1, 1))?;
+    let (runtime, io) = Runtime::start(controller, port, 0, (1, 1)).map_err(|e| e.to_string())?;
     let calibration = Calibration::standing_at(operator_origin(scenario));
     let script = Script { world, duration_s: scenario.duration_s };
     Ok(RuntimeSession::new(runtime, io, model, params, Some(script), calibration))

@@ -67,6 +67,12 @@ pub enum NodeError {
     /// DDS participant, topic, publisher or subscription.
     #[error("ROS 2 / DDS: {0}")]
     Dds(String),
+    /// The control loop could not start.
+    #[error(transparent)]
+    Control(#[from] tandem_control::runtime::RuntimeError),
+    /// The FRI link could not start.
+    #[error("the FRI link: {0}")]
+    Link(#[from] tandem_fri::cycle::LinkThreadError),
 }
 
 fn dds<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> NodeError + '_ {
@@ -289,24 +295,21 @@ impl RosNode {
                         .map_err(|e| setup(e.to_string()))?;
                 extra.push(Box::new(RobotPortStatus::new(robot.counters())));
                 let (runtime, io) =
-                    Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)
-                        .map_err(setup)?;
+                    Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)?;
                 (ControlLoop::Timed(runtime), io, None, Some(state_w), cmd_rx)
             }
             Some(fri) => {
                 let link_config =
                     LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
                         .map_err(|e| setup(e.to_string()))?;
-                let (live, io) =
-                    PacedController::new(controller, cameras.len(), size).map_err(setup)?;
+                let (live, io) = PacedController::new(controller, cameras.len(), size)?;
                 let (joints_w, joints_r) = handover(JointSample::NONE);
                 let (published_w, published_r) = handover(JointSample::NONE);
                 let stats = live.stats();
                 let epoch = Instant::now() - Duration::from_secs_f64(live.now());
                 let stepper =
                     LinkStepper { live: PacedStep(live), joints: joints_w, published: published_w };
-                let link = LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)
-                    .map_err(setup)?;
+                let link = LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)?;
                 tracing::info!(
                     "tandem ros: the robot on an FRI link, listening on {}",
                     link.local_addr()

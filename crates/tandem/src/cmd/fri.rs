@@ -55,9 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => {
             let text =
                 std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            ControllerParams::from_toml_str(&text)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| p.display().to_string())?
+            ControllerParams::from_toml_str(&text).with_context(|| p.display().to_string())?
         }
         None => ControllerParams::default(),
     };
@@ -69,8 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let controller = Controller::new(model, params, Perception::Disabled)?;
     // Nobody writes the inputs' hand-overs: no head sample ever arrives.
     let config = LinkConfig::from_limits(controller.joint_limits(), args.stale_cycles)?;
-    let (live, _inputs) =
-        PacedController::new(controller, 0, (1, 1)).map_err(anyhow::Error::msg)?;
+    let (live, _inputs) = PacedController::new(controller, 0, (1, 1))?;
     let mut source = CycleSource::new(PacedStep(live));
     let link = Link::new(config)?;
     let mut runner =

@@ -162,7 +162,6 @@ impl FriSession {
             ports = Some(p);
             linked
         })
-        .map_err(anyhow::Error::msg)
         .with_context(|| format!("the FRI link on {listen}"))?;
         let ports = ports.context("the link made no simulation")?;
         tracing::info!("tandem serve: waiting for the KRC's packets on {}", link.local_addr());
@@ -205,7 +204,7 @@ impl Session for FriSession {
             let result = self.link.take().map(LinkThread::stop);
             let error = match result {
                 Some(Ok(source)) => source.into_stepper().error.map(|e| e.to_string()),
-                Some(Err(e)) => Some(e),
+                Some(Err(e)) => Some(e.to_string()),
                 None => None,
             };
             self.ended =
