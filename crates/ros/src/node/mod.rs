@@ -25,14 +25,14 @@ mod outputs;
 use std::net::IpAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::{Context, Node};
 use ros2_client::{NodeName, NodeOptions};
-use tandem_control::handover::handover;
+use tandem_control::handover::{Reader, Writer, handover};
 use tandem_control::perception::{JointHistory, SelfRemoval};
 use tandem_control::runtime::{OperatorCommand, PacedController, Runtime, RuntimeIo, RuntimeStats};
 use tandem_control::{Controller, ControllerParams, Perception, StepOutput};
@@ -178,69 +178,14 @@ impl RosNode {
         extra: Vec<Box<dyn StatusSource>>,
     ) -> Result<RosNode, NodeError> {
         let setup = |m: String| NodeError::Setup(m);
-        let model = RobotModel::load(&config.robot.model)
-            .map_err(|e| setup(format!("loading robot `{}`: {e}", config.robot.model)))?;
-        let params = match &config.robot.params {
-            Some(p) => {
-                let p = config.resolve(p);
-                let text = std::fs::read_to_string(&p)
-                    .map_err(|e| setup(format!("reading {}: {e}", p.display())))?;
-                ControllerParams::from_toml_str(&text)
-                    .map_err(|e| setup(format!("{}: {e}", p.display())))?
-            }
-            None => ControllerParams::default(),
-        };
-        let names: Vec<String> = if config.robot.joint_names.is_empty() {
-            model.joint_names().map(String::from).collect()
-        } else {
-            config.robot.joint_names.clone()
-        };
-        if names.len() != model.dof() {
-            return Err(setup(format!(
-                "{} joint names for a robot of {} joints",
-                names.len(),
-                model.dof()
-            )));
-        }
-        let cameras = config
-            .camera
-            .iter()
-            .map(|c| {
-                Camera::from_toml_file(&config.resolve(&c.file)).map_err(|e| setup(e.to_string()))
-            })
-            .collect::<Result<Vec<Camera>, NodeError>>()?;
-        let perception = if cameras.is_empty() {
-            Perception::Disabled
-        } else {
-            Perception::Depth(
-                DistanceEngine::new(cameras.clone()).map_err(|e| setup(e.to_string()))?,
-            )
-        };
-        let period = params.period;
-        // Room for joint states at up to 1 kHz over `depth.history`.
-        let history_len = (config.depth.history / 0.001).ceil() as usize;
-        let controller =
-            Controller::new(model.clone(), params, perception).map_err(|e| setup(e.to_string()))?;
+        let Loaded { model, names, cameras, controller, period, history_len } = load(config)?;
         let operator = OperatorCommand {
             seq: 0,
             mode: controller.requested_mode(),
             theta_d_deg: controller.params().theta_d_deg,
         };
 
-        // DDS: one participant, restricted to the configured interfaces.
-        let mut builder = DomainParticipantBuilder::new(config.node.domain_id);
-        if let Some(addrs) = config.node.network.only_addresses() {
-            builder = builder.with_only_networks(addrs.into_iter().collect::<Vec<IpAddr>>());
-        }
-        let participant = builder.build().map_err(dds("participant"))?;
-        let context = Context::from_domain_participant(participant).map_err(dds("context"))?;
-        let mut node = context
-            .new_node(
-                NodeName::new(&config.node.namespace, &config.node.name)
-                    .map_err(dds("node name"))?,
-                NodeOptions::new().enable_rosout(false),
-            )
-            .map_err(dds("node"))?;
+        let (context, mut node) = join_domain(config)?;
         let t = &config.topics;
         let depth = config.qos.depth;
         let (sensor, command, status) = (
@@ -282,45 +227,9 @@ impl RosNode {
 
         let size =
             cameras.first().map_or((1, 1), |c| (c.intrinsics().width, c.intrinsics().height));
-        let scheduling = config.control_thread.scheduling();
         let mut extra = extra;
-        let (control, io, link_joints, state_w, cmd_rx) = match &config.fri {
-            None => {
-                let limits = PortLimits {
-                    max_age: config.robot.joint_state_max_age,
-                    max_tracking_error: config.robot.max_tracking_error,
-                };
-                let (robot, state_w, cmd_rx) =
-                    RosRobot::new(controller.joint_limits(), period, limits)
-                        .map_err(|e| setup(e.to_string()))?;
-                extra.push(Box::new(RobotPortStatus::new(robot.counters())));
-                let (runtime, io) =
-                    Runtime::start_scheduled(controller, robot, cameras.len(), size, scheduling)?;
-                (ControlLoop::Timed(runtime), io, None, Some(state_w), cmd_rx)
-            }
-            Some(fri) => {
-                let link_config =
-                    LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
-                        .map_err(|e| setup(e.to_string()))?;
-                let (live, io) = PacedController::new(controller, cameras.len(), size)?;
-                let (joints_w, joints_r) = handover(JointSample::NONE);
-                let (published_w, published_r) = handover(JointSample::NONE);
-                let stats = live.stats();
-                let epoch = Instant::now() - Duration::from_secs_f64(live.now());
-                let stepper =
-                    LinkStepper { live: PacedStep(live), joints: joints_w, published: published_w };
-                let link = LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)?;
-                tracing::info!(
-                    "tandem ros: the robot on an FRI link, listening on {}",
-                    link.local_addr()
-                );
-                extra.push(Box::new(FriLinkStatus::new(link.handle().clone())));
-                // Nothing is commanded over ROS: the output thread's channel stays empty.
-                let (cmd_tx, cmd_rx) = sync_channel(1);
-                let loop_ = ControlLoop::Link { link, stats, epoch, _commands: cmd_tx };
-                (loop_, io, Some((joints_r, published_r)), None, cmd_rx)
-            }
-        };
+        let Control { control, io, link_joints, state: state_w, commands: cmd_rx } =
+            start_control(config, controller, period, cameras.len(), size, &mut extra)?;
         let RuntimeIo { head, depth: depth_w, command: command_w, diagnostics } = io;
         let shared = Arc::new(Shared {
             stop: Arc::new(AtomicBool::new(false)),
@@ -453,3 +362,149 @@ impl RosNode {
 
 /// How long a thread waits for DDS events before checking the stop flag.
 const POLL_TIMEOUT: Duration = Duration::from_millis(50);
+
+/// What the node is built from: robot, joint names, cameras and the controller.
+struct Loaded {
+    model: RobotModel,
+    names: Vec<String>,
+    cameras: Vec<Camera>,
+    controller: Controller,
+    period: f64,
+    /// Room for joint states at up to 1 kHz over `depth.history`.
+    history_len: usize,
+}
+
+/// Set-up: loads the robot, the controller's parameters and the cameras of `config`, checks
+/// the joint names and builds the controller.
+fn load(config: &RosConfig) -> Result<Loaded, NodeError> {
+    let setup = |m: String| NodeError::Setup(m);
+    let model = RobotModel::load(&config.robot.model)
+        .map_err(|e| setup(format!("loading robot `{}`: {e}", config.robot.model)))?;
+    let params = match &config.robot.params {
+        Some(p) => {
+            let p = config.resolve(p);
+            let text = std::fs::read_to_string(&p)
+                .map_err(|e| setup(format!("reading {}: {e}", p.display())))?;
+            ControllerParams::from_toml_str(&text)
+                .map_err(|e| setup(format!("{}: {e}", p.display())))?
+        }
+        None => ControllerParams::default(),
+    };
+    let names: Vec<String> = if config.robot.joint_names.is_empty() {
+        model.joint_names().map(String::from).collect()
+    } else {
+        config.robot.joint_names.clone()
+    };
+    if names.len() != model.dof() {
+        return Err(setup(format!(
+            "{} joint names for a robot of {} joints",
+            names.len(),
+            model.dof()
+        )));
+    }
+    let cameras = config
+        .camera
+        .iter()
+        .map(|c| Camera::from_toml_file(&config.resolve(&c.file)).map_err(|e| setup(e.to_string())))
+        .collect::<Result<Vec<Camera>, NodeError>>()?;
+    let perception = if cameras.is_empty() {
+        Perception::Disabled
+    } else {
+        Perception::Depth(DistanceEngine::new(cameras.clone()).map_err(|e| setup(e.to_string()))?)
+    };
+    let period = params.period;
+    let history_len = (config.depth.history / 0.001).ceil() as usize;
+    let controller =
+        Controller::new(model.clone(), params, perception).map_err(|e| setup(e.to_string()))?;
+    Ok(Loaded { model, names, cameras, controller, period, history_len })
+}
+
+/// DDS: one participant, restricted to the configured interfaces, and the node.
+fn join_domain(config: &RosConfig) -> Result<(Context, Node), NodeError> {
+    let mut builder = DomainParticipantBuilder::new(config.node.domain_id);
+    if let Some(addrs) = config.node.network.only_addresses() {
+        builder = builder.with_only_networks(addrs.into_iter().collect::<Vec<IpAddr>>());
+    }
+    let participant = builder.build().map_err(dds("participant"))?;
+    let context = Context::from_domain_participant(participant).map_err(dds("context"))?;
+    let node = context
+        .new_node(
+            NodeName::new(&config.node.namespace, &config.node.name).map_err(dds("node name"))?,
+            NodeOptions::new().enable_rosout(false),
+        )
+        .map_err(dds("node"))?;
+    Ok((context, node))
+}
+
+/// A started control loop and the node's ends of it.
+struct Control {
+    control: ControlLoop,
+    io: RuntimeIo,
+    /// With `[fri]`: each cycle's state, for the depth thread and for `/joint_states`.
+    link_joints: Option<(Reader<JointSample>, Reader<JointSample>)>,
+    /// Without `[fri]`: the robot port's joint states, written by the input thread.
+    state: Option<Writer<JointSample>>,
+    /// The commands for the output thread to publish.
+    commands: Receiver<StepOutput>,
+}
+
+/// The control loop and its robot port: the timed runtime with the robot on ROS topics, or the
+/// controller stepped by an FRI link (`[fri]`); its status joins `extra`.
+fn start_control(
+    config: &RosConfig,
+    controller: Controller,
+    period: f64,
+    cameras: usize,
+    size: (u32, u32),
+    extra: &mut Vec<Box<dyn StatusSource>>,
+) -> Result<Control, NodeError> {
+    let setup = |m: String| NodeError::Setup(m);
+    let scheduling = config.control_thread.scheduling();
+    Ok(match &config.fri {
+        None => {
+            let limits = PortLimits {
+                max_age: config.robot.joint_state_max_age,
+                max_tracking_error: config.robot.max_tracking_error,
+            };
+            let (robot, state_w, cmd_rx) = RosRobot::new(controller.joint_limits(), period, limits)
+                .map_err(|e| setup(e.to_string()))?;
+            extra.push(Box::new(RobotPortStatus::new(robot.counters())));
+            let (runtime, io) =
+                Runtime::start_scheduled(controller, robot, cameras, size, scheduling)?;
+            Control {
+                control: ControlLoop::Timed(runtime),
+                io,
+                link_joints: None,
+                state: Some(state_w),
+                commands: cmd_rx,
+            }
+        }
+        Some(fri) => {
+            let link_config = LinkConfig::from_limits(controller.joint_limits(), fri.stale_cycles)
+                .map_err(|e| setup(e.to_string()))?;
+            let (live, io) = PacedController::new(controller, cameras, size)?;
+            let (joints_w, joints_r) = handover(JointSample::NONE);
+            let (published_w, published_r) = handover(JointSample::NONE);
+            let stats = live.stats();
+            let epoch = Instant::now() - Duration::from_secs_f64(live.now());
+            let stepper =
+                LinkStepper { live: PacedStep(live), joints: joints_w, published: published_w };
+            let link = LinkThread::start(link_config, fri.listen, scheduling, |_| stepper)?;
+            tracing::info!(
+                "tandem ros: the robot on an FRI link, listening on {}",
+                link.local_addr()
+            );
+            extra.push(Box::new(FriLinkStatus::new(link.handle().clone())));
+            // Nothing is commanded over ROS: the output thread's channel stays empty.
+            let (cmd_tx, cmd_rx) = sync_channel(1);
+            let loop_ = ControlLoop::Link { link, stats, epoch, _commands: cmd_tx };
+            Control {
+                control: loop_,
+                io,
+                link_joints: Some((joints_r, published_r)),
+                state: None,
+                commands: cmd_rx,
+            }
+        }
+    })
+}
