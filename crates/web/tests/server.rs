@@ -166,7 +166,13 @@ fn hello_welcome_then_versioned_state_snapshots() {
     assert_eq!(w["can_control"], true);
     assert_eq!(w["token_required"], false);
     assert_eq!(w["limits"]["max_message_bytes"], 4096);
-    let s = next(&mut ws, true);
+    // A snapshot published before the session's first control cycle has no robot state yet
+    // (the driver's first tick may come before the first period has elapsed); the first with
+    // one comes a cycle later.
+    let s = (0..10)
+        .map(|_| next(&mut ws, true))
+        .find(|s| s["q"].as_array().is_some_and(|q| !q.is_empty()))
+        .expect("a snapshot with the robot's state");
     assert_eq!(s["version"], 1);
     let model = tandem_model::RobotModel::builtin("lwr4").unwrap();
     assert_eq!(s["robot"].as_array().unwrap().len(), model.collision.len());
