@@ -259,13 +259,7 @@ impl ControllerParams {
                 why: "must be 1–10 ms",
             });
         }
-        if !(self.theta_d_deg >= 0.0 && self.theta_d_deg <= 180.0) {
-            return Err(ParamError::Range {
-                name: "theta_d_deg",
-                value: self.theta_d_deg,
-                why: "must be in [0, 180] degrees",
-            });
-        }
+        Self::check_theta_d(self.theta_d_deg)?;
         if self.contact_margin >= self.rho {
             return Err(ParamError::Range {
                 name: "contact_margin",
@@ -292,6 +286,19 @@ impl ControllerParams {
             return Err(ParamError::UnknownControlPoint {
                 name: self.ee_point.clone(),
                 known: known.join(", "),
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks a relaxed pointing half-angle `θ_d` (deg): in [0, 180] (the rule
+    /// [`ControllerParams::validate`] applies), without building a parameter set.
+    pub fn check_theta_d(theta_d_deg: f64) -> Result<(), ParamError> {
+        if !(0.0..=180.0).contains(&theta_d_deg) {
+            return Err(ParamError::Range {
+                name: "theta_d_deg",
+                value: theta_d_deg,
+                why: "must be in [0, 180] degrees",
             });
         }
         Ok(())

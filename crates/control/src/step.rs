@@ -589,14 +589,9 @@ impl Controller {
             }
             self.velocity_bounds[j] = (lo[j], hi[j]);
         }
-        shape_acceleration_box(
-            &self.limits[..n],
-            &q[..n],
-            &qd[..n],
-            self.params.period,
-            Some((&lo[..n], &hi[..n])),
-            &mut self.boxes[..n],
-        );
+        let mut boxes = self.boxes;
+        self.joint_boxes(q, qd, (&lo, &hi), &mut boxes);
+        self.boxes = boxes;
         for j in 0..n {
             match self.boxes[j].status {
                 BoxStatus::Ok => {}
@@ -609,20 +604,27 @@ impl Controller {
         }
     }
 
+    /// Every joint's acceleration box (24) at `(q, q̇)` within the velocity bounds `v`.
+    fn joint_boxes(
+        &self,
+        q: &[f64; MAX_DOF],
+        qd: &[f64; MAX_DOF],
+        (v_lo, v_hi): (&[f64; MAX_DOF], &[f64; MAX_DOF]),
+        out: &mut [JointBox; MAX_DOF],
+    ) {
+        let n = self.model.dof();
+        let (l, p) = (&self.limits[..n], self.params.period);
+        let v = Some((&v_lo[..n], &v_hi[..n]));
+        shape_acceleration_box(l, &q[..n], &qd[..n], p, v, &mut out[..n]);
+    }
+
     /// A braking step from `(q, q̇)`: the hardest deceleration the box allows toward rest.
     fn brake(&mut self, t: f64, q: &[f64; MAX_DOF], qd: &[f64; MAX_DOF], status: StepStatus) {
         let n = self.model.dof();
         let zero = [0.0; MAX_DOF];
         let mut boxes =
             [JointBox { lower: 0.0, upper: 0.0, brake: 0.0, status: BoxStatus::Ok }; MAX_DOF];
-        shape_acceleration_box(
-            &self.limits[..n],
-            &q[..n],
-            &qd[..n],
-            self.params.period,
-            Some((&zero[..n], &zero[..n])),
-            &mut boxes[..n],
-        );
+        self.joint_boxes(q, qd, (&zero, &zero), &mut boxes);
         let mut qdd = [0.0; MAX_DOF];
         for (a, b) in qdd[..n].iter_mut().zip(&boxes[..n]) {
             *a = b.brake;

@@ -366,3 +366,31 @@ fn an_unknown_ee_point_is_refused_naming_the_key() {
     assert!(e.to_string().contains("`ee_point`"), "{e}");
     assert_eq!(ctl.params().ee_point, "tool_tip", "nothing changed");
 }
+
+/// The parameter rules this controller adds or shares: `θ_d` in [0, 180] (the same check for
+/// a whole parameter set and for a menu choice), the contact margin (C10) non-negative and
+/// below ρ, and a TOML table that does not parse is a typed error naming the key.
+#[test]
+fn bad_parameters_are_refused_with_the_key() {
+    use tandem_control::{ControllerParams, ParamError};
+    for th in [-0.1, 180.1, f64::NAN] {
+        let e = ControllerParams::check_theta_d(th).unwrap_err();
+        assert_eq!(e.key(), "theta_d_deg");
+        let whole = ControllerParams { theta_d_deg: th, ..ControllerParams::default() };
+        assert_eq!(whole.validate().unwrap_err().to_string(), e.to_string());
+    }
+    assert!(
+        ControllerParams::check_theta_d(0.0).is_ok()
+            && ControllerParams::check_theta_d(180.0).is_ok()
+    );
+    let d = ControllerParams::default();
+    for m in [-0.001, d.rho, f64::INFINITY] {
+        let p = ControllerParams { contact_margin: m, ..d.clone() };
+        assert_eq!(p.validate().unwrap_err().key(), "contact_margin", "{m}");
+    }
+    assert!(ControllerParams { contact_margin: 0.0, ..d.clone() }.validate().is_ok());
+    let e = ControllerParams::from_toml_str("contact_margn = 0.02\n").unwrap_err();
+    assert!(matches!(&e, ParamError::Toml(m) if m.contains("contact_margn")), "{e}");
+    let e = ControllerParams::from_toml_str("contact_margin = 0.5\n").unwrap_err();
+    assert_eq!(e.key(), "contact_margin");
+}

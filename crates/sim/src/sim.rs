@@ -322,8 +322,8 @@ impl Simulation {
         theta_d_deg: Option<f64>,
     ) -> Result<(Mode, f64), ParamError> {
         if let Some(th) = theta_d_deg {
-            ControllerParams { theta_d_deg: th, ..self.controller.params().clone() }
-                .validate_for(self.controller.model())?;
+            // Without allocating: this also runs on an FRI link's cycle.
+            ControllerParams::check_theta_d(th)?;
         }
         let c = OperatorCommand {
             seq: self.command.seq + 1,

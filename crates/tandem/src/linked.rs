@@ -8,8 +8,9 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use tandem_control::HeadSample;
 use tandem_control::handover::{Reader, Writer, handover};
-use tandem_control::{HeadSample, Mode};
+use tandem_control::runtime::OperatorCommand;
 use tandem_fri::cycle::{CycleStep, JointTarget};
 use tandem_fri::{JOINTS, RunnerHandle};
 use tandem_sim::{RunOptions, Scenario, SimError, Simulation};
@@ -23,22 +24,11 @@ pub enum AtEnd {
     Restart(Box<(Scenario, RunOptions)>),
 }
 
-/// An operator's menu choice for the simulation on the link, numbered so that each is applied
-/// once.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Choice {
-    /// Increases with every choice (0: none yet).
-    pub seq: u64,
-    /// The mode, if chosen.
-    pub mode: Option<Mode>,
-    /// `θ_d` (deg), if chosen.
-    pub theta_d_deg: Option<f64>,
-}
-
 /// The other threads' ends of a linked simulation.
 pub struct SimPorts {
-    /// Menu choices, applied at the next cycle.
-    pub choices: Writer<Choice>,
+    /// The operator's menu state (mode and `θ_d` whole, numbered: the newest is applied at the
+    /// next cycle, so two choices within one cycle lose nothing).
+    pub choices: Writer<OperatorCommand>,
     /// A head pose that replaces the simulated tracker's (`None`: the tracker's).
     pub head: Writer<Option<HeadSample>>,
     /// Snapshots of the world, one after each request ([`SimPorts::request_snapshot`]).
@@ -64,7 +54,7 @@ pub struct LinkedSimulation {
     sim: Simulation,
     runner: RunnerHandle,
     at_end: AtEnd,
-    choices: Reader<Choice>,
+    choices: Reader<OperatorCommand>,
     applied: u64,
     head: Reader<Option<HeadSample>>,
     snapshot: Writer<SimSnapshot>,
@@ -77,7 +67,8 @@ pub struct LinkedSimulation {
 impl LinkedSimulation {
     /// `sim` driven through the link of `runner`, and the other threads' ends.
     pub fn new(sim: Simulation, runner: RunnerHandle, at_end: AtEnd) -> (Self, SimPorts) {
-        let (choices_w, choices) = handover(Choice::default());
+        let (mode, theta_d_deg) = sim.chosen();
+        let (choices_w, choices) = handover(OperatorCommand { seq: 0, mode, theta_d_deg });
         let (head_w, head) = handover(None);
         let (snapshot, snapshot_r) = handover(SimSnapshot::of(&sim));
         let wanted = Arc::new(AtomicBool::new(false));
@@ -153,7 +144,7 @@ impl CycleStep for LinkedSimulation {
         if fresh && choice.seq != self.applied {
             self.applied = choice.seq;
             // Checked by the sender against the same parameters; a refused θ_d changes nothing.
-            let _ = self.sim.choose(choice.mode, choice.theta_d_deg);
+            let _ = self.sim.choose(Some(choice.mode), Some(choice.theta_d_deg));
         }
         self.sim.set_head_override(*self.head.latest().0);
         let out = self.sim.step_measured(q, qd);

@@ -67,6 +67,10 @@ impl DepthThread {
         }
         let cams: Vec<Camera> = removal.cameras().to_vec();
         let mut frames: Vec<DepthImage> = cams.iter().map(DepthImage::for_camera).collect();
+        // Each message is decoded and cleaned here, and becomes the camera's frame only when
+        // both succeed: a frame the history cannot clean never reaches the step, not even a
+        // hand-over slot that copies the camera's buffer later.
+        let mut scratch: Vec<DepthImage> = cams.iter().map(DepthImage::for_camera).collect();
         let mut stamps = vec![f64::NAN; cams.len()];
         let mut versions = vec![0_u64; cams.len()];
         let mut consistent = vec![true; cams.len()];
@@ -105,10 +109,10 @@ impl DepthThread {
                 drain(img, &s.inputs, Some(Input::Depth), |m| {
                     s.inputs.received(Input::Depth);
                     let result = if consistent[i] {
-                        convert::depth_image(&m, &cams[i], frame_id, &s.clock, &mut frames[i])
+                        convert::depth_image(&m, &cams[i], frame_id, &s.clock, &mut scratch[i])
                             .and_then(|t| {
                                 removal
-                                    .process(i, &mut frames[i], t, &history)
+                                    .process(i, &mut scratch[i], t, &history)
                                     .map(|_| t)
                                     .map_err(|e| Rejection::Depth(e.to_string()))
                             })
@@ -117,6 +121,7 @@ impl DepthThread {
                     };
                     match result {
                         Ok(t) => {
+                            std::mem::swap(&mut frames[i], &mut scratch[i]);
                             stamps[i] = t;
                             versions[i] += 1;
                             fresh = true;

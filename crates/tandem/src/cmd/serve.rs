@@ -5,6 +5,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::Context;
+use tandem_control::runtime::OperatorCommand;
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
 use tandem_fri::LinkConfig;
 use tandem_fri::cycle::LinkThread;
@@ -17,7 +18,7 @@ use tandem_web::session::RobotLink;
 use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, Tls, TlsSource, View};
 
 use crate::cycle_thread::CycleThread;
-use crate::linked::{AtEnd, Choice, LinkedSimulation, SimPorts};
+use crate::linked::{AtEnd, LinkedSimulation, SimPorts};
 
 /// Arguments of `tandem serve`.
 #[derive(clap::Args)]
@@ -138,7 +139,8 @@ struct FriSession {
     ended: Option<String>,
     last: LinkStats,
     points: Vec<Vector3<f64>>,
-    choices: u64,
+    /// The menu state last sent to the link's thread.
+    choice: OperatorCommand,
 }
 
 impl FriSession {
@@ -153,6 +155,8 @@ impl FriSession {
         let sim = Simulation::new(scenario, &options).context("simulation")?;
         let model = sim.controller().model().clone();
         let params = sim.controller().params().clone();
+        let (mode, theta_d_deg) = sim.chosen();
+        let choice = OperatorCommand { seq: 0, mode, theta_d_deg };
         let at_end = AtEnd::Restart(Box::new((scenario.clone(), options)));
         let scheduling = cycle_thread.scheduling(cpu);
         let mut ports = None;
@@ -176,7 +180,7 @@ impl FriSession {
             ended: None,
             last: LinkStats::default(),
             points: Vec::new(),
-            choices: 0,
+            choice,
         })
     }
 }
@@ -221,11 +225,15 @@ impl Session for FriSession {
             next.theta_d_deg = th;
             next.validate_for(&self.model).map_err(|e| e.to_string())?;
         }
-        let mode = mode.unwrap_or(self.ports.snapshot.latest().0.diagnostics.requested_mode);
-        self.choices += 1;
-        self.ports.choices.publish(Choice { seq: self.choices, mode: Some(mode), theta_d_deg });
+        // The whole menu state, so that a newer choice carries the older one's other half.
+        self.choice = OperatorCommand {
+            seq: self.choice.seq + 1,
+            mode: mode.unwrap_or(self.choice.mode),
+            theta_d_deg: next.theta_d_deg,
+        };
+        self.ports.choices.publish(self.choice);
         self.params = next;
-        Ok(Applied { mode, theta_d_deg: self.params.theta_d_deg })
+        Ok(Applied { mode: self.choice.mode, theta_d_deg: self.params.theta_d_deg })
     }
 
     fn set_head(&mut self, head: Option<HeadSample>) {
