@@ -76,7 +76,7 @@ function probeGl() {
 }
 const gpu = (tandem.gpu = probeGl());
 const container = document.getElementById('view');
-const renderer = new THREE.WebGLRenderer({ antialias: !gpu.software, preserveDrawingBuffer: true, alpha: true });
+const renderer = new THREE.WebGLRenderer({ antialias: !gpu.software, alpha: true });
 const viewScale = Number(new URLSearchParams(location.search).get('view_scale')) || (gpu.software ? 0.5 : Math.min(window.devicePixelRatio, 2));
 renderer.setPixelRatio(Math.min(Math.max(viewScale, 0.1), 2));
 container.appendChild(renderer.domElement);
@@ -184,8 +184,14 @@ const repulsion = new THREE.ArrowHelper(new THREE.Vector3(1, 0, 0), new THREE.Ve
 world.add(repulsion);
 
 // Control points (coloured by risk) and the segment to each one's nearest obstacle point.
+// The spheres are one instanced mesh: one draw call for all of them (a software renderer pays
+// per draw call).
 const MAX_CP = 32;
-const cpMeshes = [];
+const cpSpheres = new THREE.InstancedMesh(new THREE.SphereGeometry(1, 12, 8), new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.5 }), MAX_CP);
+cpSpheres.count = 0;
+cpSpheres.frustumCulled = false;
+world.add(cpSpheres);
+const cpPose = new THREE.Matrix4(), cpColour = new THREE.Color();
 const nearestLines = new THREE.LineSegments(new THREE.BufferGeometry(), new THREE.LineBasicMaterial({ color: 0xff8080 }));
 nearestLines.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(6 * MAX_CP), 3));
 nearestLines.frustumCulled = false;
@@ -227,16 +233,16 @@ function updateScene(s) {
   if (repulsion.visible) { repulsion.position.copy(v3(s.ee)); repulsion.setDirection(rep.normalize()); repulsion.setLength(0.05 + len * 0.5); }
   const seg = nearestLines.geometry.attributes.position;
   let k = 0;
-  s.control_points.forEach((c, i) => {
-    let m = cpMeshes[i];
-    if (!m) { m = cpMeshes[i] = new THREE.Mesh(new THREE.SphereGeometry(1, 12, 8), new THREE.MeshBasicMaterial({ transparent: true, opacity: 0.5 })); world.add(m); }
-    m.visible = true;
-    m.position.copy(v3(c.p));
-    m.scale.setScalar(Math.max(c.r, 0.01));
-    riskColor(c.risk, m.material.color);
-    if (c.nearest && k < MAX_CP) { seg.setXYZ(2 * k, ...c.p); seg.setXYZ(2 * k + 1, ...c.nearest); k++; }
+  const cps = s.control_points.slice(0, MAX_CP);
+  cps.forEach((c, i) => {
+    const r = Math.max(c.r, 0.01);
+    cpSpheres.setMatrixAt(i, cpPose.makeScale(r, r, r).setPosition(c.p[0], c.p[1], c.p[2]));
+    cpSpheres.setColorAt(i, riskColor(c.risk, cpColour));
+    if (c.nearest) { seg.setXYZ(2 * k, ...c.p); seg.setXYZ(2 * k + 1, ...c.nearest); k++; }
   });
-  for (let i = s.control_points.length; i < cpMeshes.length; i++) cpMeshes[i].visible = false;
+  cpSpheres.count = cps.length;
+  cpSpheres.instanceMatrix.needsUpdate = true;
+  if (cpSpheres.instanceColor) cpSpheres.instanceColor.needsUpdate = true;
   seg.needsUpdate = true;
   nearestLines.geometry.setDrawRange(0, 2 * k);
   const pts = s.depth_points, n = Math.min(pts.length / 4, MAX_POINTS);
@@ -498,14 +504,18 @@ window.addEventListener('resize', () => { resize(); dirty = true; });
 resize();
 let lastPlot = 0;
 // On a desktop, a frame is drawn only when something changed (a snapshot, the camera), and no
-// sooner than `gap` ms after the last one: what drawing costs (how much later the animation
-// frame after a drawing comes than one after no drawing, smoothed) over RENDER_SHARE, so that
-// drawing takes at most about that share of the page's time and clicks, messages and the
-// panel are handled in between. A GPU draws in a fraction of a frame (no gap); a software
-// renderer can take a good part of 100 ms. And where drawing is slow, a press on the panel
-// holds drawing back until the server's answer is shown (at most HOLD_MS), so that no frame
-// of the view is in the way of the one that shows it. In XR every frame is drawn.
-const RENDER_SHARE = 0.5;
+// sooner than `gap` ms after the last one. While a frame is being drawn the browser shows
+// nothing new, so a click that lands in a drawing waits for the rest of it: on average
+// share × cost / 2, where cost is what a drawing costs (how much later the animation frame
+// after a drawing comes than one after no drawing, smoothed) and share = cost / gap the part of
+// the page's time spent drawing. The gap keeps that average wait within WAIT_MS (share at most
+// one half), and at most MAX_GAP_MS, so the view still moves where drawing is very slow. A GPU
+// draws in a fraction of a frame (no gap); a software renderer can take over 100 ms. And where
+// drawing is slow, a press on the panel holds drawing back until the server's answer is shown
+// (at most HOLD_MS), so that no new frame of the view is in the way of the one that shows it.
+// In XR every frame is drawn.
+const WAIT_MS = 10, MAX_GAP_MS = 1000;
+const drawGap = (cost) => Math.min(Math.max(2 * cost, (cost * cost) / (2 * WAIT_MS)), MAX_GAP_MS);
 const HOLD_MS = 150, SLOW_MS = 8;
 let holdUntil = 0;
 document.getElementById('panel')?.addEventListener('pointerdown', () => {
@@ -525,7 +535,7 @@ renderer.setAnimationLoop((time, frame) => {
     if (prevDrew) costMs = smooth(costMs, Math.max(0, dt - idleMs));
     else idleMs = smooth(idleMs, dt);
     view.costMs = costMs;
-    view.gapMs = Math.min(costMs / RENDER_SHARE, 500);
+    view.gapMs = drawGap(costMs);
   }
   prevFrame = now;
   prevDrew = false;

@@ -73,12 +73,20 @@ test('the 90° toggle changes the pointing set-point', async () => {
 // within 100 ms. Timed in the page: from the click event's time stamp (when the browser took
 // the input) to the animation frame after the button turned active (the frame that shows it).
 // Its own browser: the other tests' second app page would share the one software GPU process.
+// And the other tests' two app pages are frozen meanwhile (their tasks, drawing included, do not
+// run): each draws its own view in software on the same two cores, which a user with one page
+// open does not have.
 test('a click on a mode button shows as applied within 100 ms on the software renderer', async () => {
+  const frozen = await Promise.all([page, second].map(async (p) => {
+    const cdp = await desktop.newCDPSession(p);
+    await cdp.send('Page.setWebLifecycleState', { state: 'frozen' });
+    return cdp;
+  }));
   const alone = await launch();
-  const page = await open(alone);
-  const gpu = await page.evaluate(() => window.tandem.gpu);
+  const solo = await open(alone);
+  const gpu = await solo.evaluate(() => window.tandem.gpu);
   assert.ok(gpu.software, `expected a software renderer, got ${gpu.name}`);
-  await page.evaluate(() => {
+  await solo.evaluate(() => {
     window.__clicks = [];
     document.addEventListener('click', (e) => {
       const b = e.target.closest('[data-mode]');
@@ -94,23 +102,24 @@ test('a click on a mode button shows as applied within 100 ms on the software re
     }, true);
   });
   const centre = async (mode) => {
-    const box = await page.locator(`button[data-mode="${mode}"]`).boundingBox();
+    const box = await solo.locator(`button[data-mode="${mode}"]`).boundingBox();
     return [box.x + box.width / 2, box.y + box.height / 2];
   };
   const at = { follow: await centre('follow'), circle: await centre('circle') };
   // Alternate, starting with the mode that is not the current one (each click changes it).
-  const first = (await state(page)).requested_mode === 'follow' ? 1 : 0;
+  const first = (await state(solo)).requested_mode === 'follow' ? 1 : 0;
   const n = 12;
   for (let i = 0; i < n; i++) {
-    await page.mouse.click(...at[(i + first) % 2 ? 'circle' : 'follow']);
-    await page.waitForFunction((k) => window.__clicks[k]?.shown != null, i, { polling: 10, timeout: 10000 });
-    await page.waitForTimeout(250);
+    await solo.mouse.click(...at[(i + first) % 2 ? 'circle' : 'follow']);
+    await solo.waitForFunction((k) => window.__clicks[k]?.shown != null, i, { polling: 10, timeout: 10000 });
+    await solo.waitForTimeout(250);
   }
-  const ms = (await page.evaluate(() => window.__clicks.map((c) => c.shown - c.t0))).sort((a, b) => a - b);
-  const view = await page.evaluate(() => window.tandem.view);
+  const ms = (await solo.evaluate(() => window.__clicks.map((c) => c.shown - c.t0))).sort((a, b) => a - b);
+  const view = await solo.evaluate(() => window.tandem.view);
   const median = (ms[n / 2 - 1] + ms[n / 2]) / 2;
   console.log(`click → shown on ${gpu.name}: median ${median.toFixed(1)} ms, max ${ms.at(-1).toFixed(1)} ms over ${n} clicks [${ms.map((x) => x.toFixed(0)).join(' ')}]; drawing cost ${view.costMs.toFixed(1)} ms, gap ${view.gapMs.toFixed(1)} ms`);
   await alone.close();
+  for (const cdp of frozen) await cdp.send('Page.setWebLifecycleState', { state: 'active' });
   assert.equal(ms.length, n);
   assert.ok(median <= 100, `median ${median.toFixed(1)} ms`);
 });
