@@ -40,7 +40,7 @@ def test_commands_come_back_and_follow_the_head(start):
     peer.set_head(HEAD)
     peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
     wait_status(peer, lambda c: c["head_status"] == "tracking", 5, "tracking")
-    start_error = float(values(peer, CONTROLLER)["position_error"])
+    start_error = float(values(peer, CONTROLLER)["position_error_norm"])
     # Move the head sideways: the target follows it, and the end-effector follows the target.
     moved = (HEAD[0], HEAD[1] + 0.15, HEAD[2])
     target_0 = vec(values(peer, CONTROLLER)["target"])

@@ -229,6 +229,6 @@ def test_no_command_leaves_the_bounds_whatever_the_driver_does(tmp_path):
         # from the held command: allowed, and covered by the bound check above.
         assert port["guard_interventions"] == "0", f"{name}: the controller's own commands tripped the guard: {port}"
         # The head stands still: the tool settles on its target.
-        error = float(controller.get("position_error", "nan"))
+        error = float(controller.get("position_error_norm", "nan"))
         assert error < 1e-3, f"{name}: settled error {error} m ({controller})"
     assert int(outcome["silent_0_5s"]["port"]["stale_joint_state_cycles"]) > 50, outcome["silent_0_5s"]

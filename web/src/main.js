@@ -215,30 +215,31 @@ function updateScene(s) {
   target.position.copy(v3(s.target));
   setLine(circlePath, s.mode === 'circle' || s.requested_mode === 'circle' ? s.circle : []);
   setLine(plannedPath, s.planned);
-  headMarker.visible = !!s.head && !(renderer.xr.isPresenting);
-  if (s.head) {
-    headMarker.position.copy(v3(s.head));
-    const end = v3(s.head).add(v3(s.line_of_sight).multiplyScalar(0.4));
-    setLine(sightLine, [s.head, [end.x, end.y, end.z]]);
+  headMarker.visible = !!s.head_raw && !(renderer.xr.isPresenting);
+  if (s.head_raw) {
+    headMarker.position.copy(v3(s.head_raw));
+    const end = v3(s.head_raw).add(v3(s.line_of_sight).multiplyScalar(0.4));
+    setLine(sightLine, [s.head_raw, [end.x, end.y, end.z]]);
   } else setLine(sightLine, []);
   limitSphere.position.copy(v3(s.sphere.center));
   limitSphere.scale.setScalar(s.sphere.radius);
-  const sp = Math.max(s.ssm.protective_distance_m, 1e-3);
-  ssmSphere.position.copy(v3(s.ee));
+  const sp = Math.max(s.ssm_protective_distance, 1e-3);
+  ssmSphere.position.copy(v3(s.ee_position));
   ssmSphere.scale.setScalar(sp);
-  ssmSphere.material.color.set(s.ssm.margin_m == null || s.ssm.margin_m > 0 ? 0x33cc66 : 0xff3344);
-  const rep = v3(s.repulsion);
+  ssmSphere.material.color.set(s.ssm_margin == null || s.ssm_margin > 0 ? 0x33cc66 : 0xff3344);
+  const rep = v3(s.ee_repulsion);
   const len = rep.length();
   repulsion.visible = len > 1e-4;
-  if (repulsion.visible) { repulsion.position.copy(v3(s.ee)); repulsion.setDirection(rep.normalize()); repulsion.setLength(0.05 + len * 0.5); }
+  if (repulsion.visible) { repulsion.position.copy(v3(s.ee_position)); repulsion.setDirection(rep.normalize()); repulsion.setLength(0.05 + len * 0.5); }
   const seg = nearestLines.geometry.attributes.position;
   let k = 0;
   const cps = s.control_points.slice(0, MAX_CP);
   cps.forEach((c, i) => {
     const r = Math.max(c.r, 0.01);
     cpSpheres.setMatrixAt(i, cpPose.makeScale(r, r, r).setPosition(c.p[0], c.p[1], c.p[2]));
-    cpSpheres.setColorAt(i, riskColor(c.risk, cpColour));
-    if (c.nearest) { seg.setXYZ(2 * k, ...c.p); seg.setXYZ(2 * k + 1, ...c.nearest); k++; }
+    cpSpheres.setColorAt(i, riskColor(s.risk[i] ?? 0, cpColour));
+    const nearest = s.nearest[i];
+    if (nearest) { seg.setXYZ(2 * k, ...c.p); seg.setXYZ(2 * k + 1, ...nearest); k++; }
   });
   cpSpheres.count = cps.length;
   cpSpheres.instanceMatrix.needsUpdate = true;
@@ -283,10 +284,10 @@ function onState(s) {
   const rows = [
     ['time', `${fmt(s.t, 2)} s`], ['mode', s.mode === s.requested_mode ? s.mode : `${s.mode} (chosen: ${s.requested_mode})`],
     ['θd', `${s.theta_d_deg}°`], ['head', `${s.head_status} (${s.head_source})`],
-    ['position error', `${fmt(s.errors.position_m)} m`], ['pointing θ', `${fmt(s.errors.theta_deg, 1)}°`],
-    ['reaction', `${fmt(s.errors.reaction_m_s)} m/s`], ['min clearance', s.ssm.min_clearance_m == null ? 'nothing within ρ' : `${fmt(s.ssm.min_clearance_m)} m`],
-    ['SSM margin', s.ssm.margin_m == null ? 'clear' : `${fmt(s.ssm.margin_m)} m`], ['deadline misses', s.deadline_misses],
-    ['status', s.status.join(', ') || 'ok'],
+    ['position error', `${fmt(s.position_error_norm)} m`], ['pointing θ', `${fmt(s.theta == null ? null : (s.theta * 180) / Math.PI, 1)}°`],
+    ['reaction', `${fmt(s.ee_reaction)} m/s`], ['min clearance', s.min_clearance == null ? 'nothing within ρ' : `${fmt(s.min_clearance)} m`],
+    ['SSM margin', s.ssm_margin == null ? 'clear' : `${fmt(s.ssm_margin)} m`], ['deadline misses', s.deadline_misses],
+    ['status', s.conditions.join(', ') || 'ok'],
   ];
   if (s.robot_link) {
     // The robot link's live figures (e.g. KUKA FRI): quality, latency, jitter, misses.
@@ -298,7 +299,7 @@ function onState(s) {
   ui.status.innerHTML = rows.map(([k, v]) => `<dt>${k}</dt><dd>${v}</dd>`).join('');
   const names = { stale_tracker: 'stale tracker (head input)', stale_camera: 'stale camera (depth)', deadline_misses: 'control deadline misses', session_stopped: `session stopped: ${s.session_error}`, robot_link: `robot link degraded: ${s.robot_link?.summary ?? ''}` };
   ui.warnings.innerHTML = s.warnings.map((w) => `<li>${names[w] ?? w}</li>`).join('');
-  const values = [s.errors.position_m, s.errors.pointing, s.errors.reaction_m_s];
+  const values = [s.position_error_norm, s.pointing_error, s.ee_reaction];
   plots.forEach((p, i) => {
     p.data.push([s.t, values[i]]);
     while (p.data.length && (p.data[0][0] < s.t - 10 || p.data[0][0] > s.t)) p.data.shift();

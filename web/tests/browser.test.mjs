@@ -152,8 +152,8 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
     // The viewer pose reaches the server as the head input (default calibration: the
     // reference space's origin at the operator's start point (1.35, 0) on the floor z = −0.8,
     // facing the robot along −x).
-    let s = await waitState(observer, (s) => s.head_source === 'xr' && s.head_status === 'tracking' && Math.abs(s.head[2] - 0.8) < 1e-3);
-    assert.ok(Math.abs(s.head[0] - 1.35) < 1e-3 && Math.abs(s.head[1]) < 1e-3, `head ${s.head}`);
+    let s = await waitState(observer, (s) => s.head_source === 'xr' && s.head_status === 'tracking' && Math.abs(s.head_raw[2] - 0.8) < 1e-3);
+    assert.ok(Math.abs(s.head_raw[0] - 1.35) < 1e-3 && Math.abs(s.head_raw[1]) < 1e-3, `head ${s.head_raw}`);
     assert.ok(s.line_of_sight[0] < -0.99, `line of sight ${s.line_of_sight}`);
 
     // The emulated trigger on the in-world "follow" button changes the mode.
@@ -181,11 +181,11 @@ test('WebXR under IWER (Quest 3): immersive mode, head pose as head input, trigg
       window.__xrDevice.position.set(-0.3, 1.6, 0);
       window.__xrDevice.quaternion.set(0, Math.sin(h), 0, Math.cos(h));
     });
-    s = await waitState(observer, (s) => s.head_status === 'tracking' && Math.abs(s.head[1] + 0.3) < 1e-3);
+    s = await waitState(observer, (s) => s.head_status === 'tracking' && Math.abs(s.head_raw[1] + 0.3) < 1e-3);
     const d = 0.3; // the controller's `d` (docs/equations.md, Parameters)
     s = await waitState(observer, (s) => {
       const expected = s.head_used.map((h, i) => h + d * s.line_of_sight[i]);
-      return Math.abs(s.head[1] + 0.3) < 1e-3 && Math.hypot(...s.target.map((t, i) => t - expected[i])) < 1e-3;
+      return Math.abs(s.head_raw[1] + 0.3) < 1e-3 && Math.hypot(...s.target.map((t, i) => t - expected[i])) < 1e-3;
     });
     assert.ok(s.target[1] < before[1] - 0.2, `target moved left: ${before} → ${s.target}`);
 

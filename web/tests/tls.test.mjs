@@ -51,8 +51,8 @@ test('an immersive session under the emulator over HTTPS streams the head pose',
   assert.equal(await p.evaluate(() => window.tandem.xr.mode), 'immersive-ar');
   // The viewer pose reaches the controller as its head input (default calibration: the
   // operator's start point (1.35, 0) on the floor z = −0.8).
-  const s = await waitState(p, (s) => s.head_source === 'xr' && s.head_status === 'tracking' && Math.abs(s.head[2] - 0.8) < 1e-3);
-  assert.ok(Math.abs(s.head[0] - 1.35) < 1e-3, `head ${s.head}`);
+  const s = await waitState(p, (s) => s.head_source === 'xr' && s.head_status === 'tracking' && Math.abs(s.head_raw[2] - 0.8) < 1e-3);
+  assert.ok(Math.abs(s.head_raw[0] - 1.35) < 1e-3, `head ${s.head_raw}`);
   await p.evaluate(() => document.getElementById('xr').click());
   await waitState(p, (s) => s.head_source === 'session');
 });

@@ -94,7 +94,7 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
         if !bodies.iter().any(|&b| now[b] < threshold) {
             continue;
         }
-        let moved = (k > 0).then(|| truth.at(&row.q[..n], record.rows[k - 1].t).to_vec());
+        let moved = (k > 0).then(|| truth.at(&row.diag.q[..n], record.rows[k - 1].diag.t).to_vec());
         for &b in &bodies {
             let d = now[b];
             if d.is_nan() || d >= threshold {
@@ -106,7 +106,7 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
                     // In contact, the clearance can stop resolving the motion (a capsule whose
                     // axis is inside a box is at −radius however deep): a robot that moved
                     // without changing it is counted as the cause (conservative).
-                    let robot_moved = row.q[..n] != record.rows[k - 1].q[..n];
+                    let robot_moved = row.diag.q[..n] != record.rows[k - 1].diag.q[..n];
                     let reduced = moved[b] < before - RESOLUTION_M
                         || ((moved[b] - before).abs() <= RESOLUTION_M
                             && before <= 0.0
@@ -118,7 +118,7 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
                 None => (Cause::Person, 0.0),
             };
             out.push(Event {
-                t: row.t,
+                t: row.diag.t,
                 body: record.gt_names[b].clone(),
                 clearance_m: d,
                 contact: d <= 0.0,

@@ -93,19 +93,21 @@ pub fn fault_outcomes(scenario: &Scenario, record: &Record, braking_s: f64) -> V
                     .rows
                     .iter()
                     .filter(|r| {
-                        r.t >= f.start_s - 1e-9 && r.t <= f.end_s.max(f.start_s + limit) + 1e-9
+                        r.diag.t >= f.start_s - 1e-9
+                            && r.diag.t <= f.end_s.max(f.start_s + limit) + 1e-9
                     })
                     .find(|r| ok(r))
-                    .map(|r| r.t - f.start_s)
+                    .map(|r| r.diag.t - f.start_s)
             };
-            let reaction = first(reaction_limit, &|r| r.status & bits != 0);
+            let reaction = first(reaction_limit, &|r| r.diag.status.bits() & bits != 0);
             let safe = if camera_fault {
                 first(safe_limit, &|r| {
-                    r.status & bits != 0 && r.qd[..n].iter().all(|v| v.abs() <= REST_RAD_S)
+                    r.diag.status.bits() & bits != 0
+                        && r.diag.qd[..n].iter().all(|v| v.abs() <= REST_RAD_S)
                 })
             } else {
                 first(safe_limit, &|r| {
-                    r.status & StepStatus::HEAD_LOST.bits() != 0 && r.mode == Mode::Stop
+                    r.diag.status.contains(StepStatus::HEAD_LOST) && r.diag.mode == Mode::Stop
                 })
             };
             let duration = f.end_s - f.start_s;

@@ -56,15 +56,15 @@ fn far_link_point(world: &World, q: &[f64]) -> [f64; 3] {
 /// simulator records it.
 fn record(scenario: &Scenario, world: &World, steps: usize, q: impl Fn(f64) -> Vec<f64>) -> Record {
     let model = &world.model;
-    let (n, ncp) = (model.dof(), model.control_points.len());
+    let n = model.dof();
     let mut rec = Record::new(scenario, world, steps, steps as f64 * PERIOD);
     let mut truth = GroundTruth::new(world);
     for k in 0..steps {
         let t = k as f64 * PERIOD;
-        let mut row = Row::from_diagnostics(&Diagnostics::default(), n, ncp);
-        row.t = t;
+        let mut row = Row::new(&Diagnostics { n, ..Diagnostics::default() });
+        row.diag.t = t;
         let qt = q(t);
-        row.q[..n].copy_from_slice(&qt);
+        row.diag.q[..n].copy_from_slice(&qt);
         let gt = truth.at(&qt, t).to_vec();
         rec.gt_row_mut(k).copy_from_slice(&gt);
         rec.push(row);
@@ -141,6 +141,6 @@ fn the_recomputed_ground_truth_is_the_simulators() {
     let mut truth = GroundTruth::new(&world);
     let n = rec.n;
     for (k, row) in rec.rows.iter().enumerate() {
-        assert_eq!(truth.at(&row.q[..n], row.t), rec.gt_row(k), "cycle {k}");
+        assert_eq!(truth.at(&row.diag.q[..n], row.diag.t), rec.gt_row(k), "cycle {k}");
     }
 }

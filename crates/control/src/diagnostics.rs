@@ -172,6 +172,14 @@ pub struct Diagnostics {
     pub ssm_speed_limit: f64,
 }
 
+impl Diagnostics {
+    /// How far the pointing is outside the relaxed cone, `max(0, θ − θ_d)` (rad); None without
+    /// a head reference.
+    pub fn pointing_excess(&self) -> Option<f64> {
+        self.theta.map(|theta| (theta - self.theta_d).max(0.0))
+    }
+}
+
 impl Default for Diagnostics {
     fn default() -> Self {
         Diagnostics {

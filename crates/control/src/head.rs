@@ -45,6 +45,29 @@ pub enum HeadStatus {
     Lost,
 }
 
+impl HeadRejection {
+    /// The reason's name in records (`invalid`, `malformed`, `stale`, `outlier`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HeadRejection::Invalid => "invalid",
+            HeadRejection::Malformed => "malformed",
+            HeadRejection::Stale => "stale",
+            HeadRejection::Outlier => "outlier",
+        }
+    }
+}
+
+impl HeadStatus {
+    /// The state's name in records (`tracking`, `holding`, `lost`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HeadStatus::Tracking => "tracking",
+            HeadStatus::Holding => "holding",
+            HeadStatus::Lost => "lost",
+        }
+    }
+}
+
 /// The head filter's memory.
 #[derive(Debug, Clone, Default)]
 pub struct HeadFilter {

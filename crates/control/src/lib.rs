@@ -8,6 +8,7 @@
 //! (the per-cycle record).
 
 pub mod avoidance;
+pub mod columns;
 pub mod diagnostics;
 pub mod handover;
 pub mod head;

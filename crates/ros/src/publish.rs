@@ -3,8 +3,9 @@
 //! statuses, [`StatusSource`]), the target, the clearances and RViz markers.
 
 use nalgebra::{Point3, UnitQuaternion, Vector3 as NVector3};
+use tandem_control::columns::{self, key_values};
 use tandem_control::runtime::RuntimeStats;
-use tandem_control::{Diagnostics, StepOutput, StepStatus};
+use tandem_control::{Diagnostics, StepOutput};
 use tandem_model::{KinematicsData, RobotModel, Shape, forward_kinematics};
 
 use crate::msg::{
@@ -204,71 +205,18 @@ pub struct InputCount {
     pub rejected: u64,
 }
 
-/// The controller's step conditions that are errors (the rest are warnings).
-const ERROR_CONDITIONS: [StepStatus; 3] =
-    [StepStatus::BAD_ROBOT_STATE, StepStatus::SOLVER_FALLBACK, StepStatus::DEPTH_REJECTED];
-
-fn join(v: &[f64]) -> String {
-    v.iter().map(|x| format!("{x:.6}")).collect::<Vec<_>>().join(", ")
-}
-
 fn kv(key: impl Into<String>, value: impl ToString) -> KeyValue {
     KeyValue { key: key.into(), value: value.to_string() }
 }
 
 /// The controller's status: level, the names of the step's conditions, and its figures.
 pub fn controller_status(d: &Diagnostics, control_points: &[String]) -> DiagnosticStatus {
-    let level = if d.status.is_empty() {
-        Level::Ok
-    } else if ERROR_CONDITIONS.iter().any(|&c| d.status.contains(c)) {
-        Level::Error
-    } else {
-        Level::Warn
-    };
-    let names: Vec<&str> = d.status.names().collect();
-    let message = if names.is_empty() { "ok".to_owned() } else { names.join(", ") };
-    let opt = |x: Option<f64>| x.map_or("none".to_owned(), |v| format!("{v:.6}"));
-    let n = d.n;
-    let mut values = vec![
-        kv("t", format!("{:.6}", d.t)),
-        kv("status", d.status.bits()),
-        kv("mode", d.mode.as_str()),
-        kv("requested_mode", d.requested_mode.as_str()),
-        kv("head_status", format!("{:?}", d.head_status).to_lowercase()),
-        kv(
-            "head_rejection",
-            d.head_rejection.map_or("none".into(), |r| format!("{r:?}").to_lowercase()),
-        ),
-        kv("target", join(d.target.as_slice())),
-        kv("ee_position", join(d.ee_position.as_slice())),
-        kv("position_error", format!("{:.6}", d.position_error.norm())),
-        kv("theta_deg", opt(d.theta.map(f64::to_degrees))),
-        kv("pointing_error", opt(d.pointing_error)),
-        kv("theta_d_deg", format!("{:.6}", d.theta_d.to_degrees())),
-        kv("speed", format!("{:.6}", d.speed)),
-        kv("ee_reaction", format!("{:.6}", d.ee_reaction)),
-        kv("ee_repulsion", join(d.ee_repulsion.as_slice())),
-        kv("min_clearance", d.min_clearance),
-        kv("ssm_protective_distance", d.ssm_protective_distance),
-        kv("ssm_margin", d.ssm_margin),
-        kv("ssm_speed_limit", d.ssm_speed_limit),
-        kv("s1", d.s1),
-        kv("s2", d.s2),
-        kv("saturated", d.saturated),
-        kv("sns_status", d.sns_status.map_or("none".into(), |s| format!("{s:?}").to_lowercase())),
-        kv("q", join(&d.q[..n])),
-        kv("qd", join(&d.qd[..n])),
-        kv("qdd", join(&d.qdd[..n])),
-        kv("scale", join(&d.scale[..n])),
-    ];
-    for (i, name) in control_points.iter().enumerate().take(d.n_points) {
-        values.push(kv(format!("d_min.{name}"), d.d_min[i]));
-        values.push(kv(format!("risk.{name}"), d.risk[i]));
-    }
+    let mut values = Vec::with_capacity(64);
+    key_values(d, control_points, |key, value| values.push(KeyValue { key, value }));
     DiagnosticStatus {
-        level: level as u8,
+        level: columns::level(d.status),
         name: "tandem: controller".into(),
-        message,
+        message: columns::message(d.status),
         hardware_id: String::new(),
         values,
     }
@@ -437,7 +385,7 @@ pub fn markers(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tandem_control::Mode;
+    use tandem_control::{Mode, StepStatus};
 
     fn diag() -> (RobotModel, Diagnostics) {
         let model = RobotModel::builtin("lwr4").unwrap();

@@ -3,69 +3,22 @@
 //! depth frames, and the totals.
 
 use nalgebra::Vector3;
-use tandem_control::{Diagnostics, HeadStatus, MAX_CONTROL_POINTS, Mode};
+use tandem_control::{Diagnostics, MAX_CONTROL_POINTS};
 use tandem_depth::DepthImage;
-use tandem_model::MAX_DOF;
 
 use crate::robot::Violations;
 use crate::scenario::Scenario;
 use crate::world::World;
 
-/// One control cycle (SI units, world frame; NaN where a value does not exist this cycle).
+/// One control cycle: the controller's record of it and the simulator's ground truth (SI
+/// units, world frame). The controller's quantities are named once, in
+/// [`tandem_control::columns::COLUMNS`]; the ground truth's here.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {
-    /// Time \[s\].
-    pub t: f64,
-    /// The mode in effect.
-    pub mode: Mode,
-    /// The mode the operator chose.
-    pub requested_mode: Mode,
-    /// The controller's status bits.
-    pub status: u16,
-    /// The head input's state.
-    pub head_status: HeadStatus,
+    /// The controller's diagnostics of the cycle.
+    pub diag: Diagnostics,
     /// The true headset position.
     pub head_true: Vector3<f64>,
-    /// The last accepted head position (raw tracker sample).
-    pub head_raw: Vector3<f64>,
-    /// The head point after the task limit check.
-    pub head_used: Vector3<f64>,
-    /// Target `p_eed`.
-    pub target: Vector3<f64>,
-    /// End-effector position.
-    pub ee: Vector3<f64>,
-    /// `p_eed − p_ee`.
-    pub error: Vector3<f64>,
-    /// Pointing angle θ \[rad\].
-    pub theta: f64,
-    /// `e_rp = cos θ_d − cos θ` (8).
-    pub e_rp: f64,
-    /// Pointing error beyond the relaxed cone, `max(0, θ − θ_d)` \[rad\].
-    pub pointing_rad: f64,
-    /// EE reaction magnitude (13) \[m/s\].
-    pub ee_reaction: f64,
-    /// Depth clearance of each control point \[m\] (∞ nothing within ρ, NaN no fresh depth).
-    pub d_min: [f64; MAX_CONTROL_POINTS],
-    /// Risk `f` of each control point.
-    pub risk: [f64; MAX_CONTROL_POINTS],
-    /// The nearest obstacle point the depth engine found for each control point (NaN: none).
-    pub nearest: [Vector3<f64>; MAX_CONTROL_POINTS],
-    /// The SNS solver's status.
-    pub sns: &'static str,
-    /// Per joint bound scaling `1 − f`.
-    pub scale: [f64; MAX_DOF],
-    /// Joint positions.
-    pub q: [f64; MAX_DOF],
-    /// Joint velocities.
-    pub qd: [f64; MAX_DOF],
-    /// Commanded accelerations.
-    pub qdd: [f64; MAX_DOF],
-    /// SNS scale of the position task.
-    pub s1: f64,
-    /// SNS scale of the pointing objective.
-    pub s2: f64,
-    /// Saturated joints.
-    pub saturated: usize,
     /// Ground truth: robot ↔ person \[m\].
     pub gt_human: f64,
     /// Ground truth: robot (moving links) ↔ other obstacles \[m\].
@@ -86,41 +39,12 @@ pub struct Row {
     pub step_wall_s: f64,
 }
 
-fn nan3() -> Vector3<f64> {
-    Vector3::repeat(f64::NAN)
-}
-
 impl Row {
-    /// The controller's part of a row.
-    pub fn from_diagnostics(d: &Diagnostics, n: usize, ncp: usize) -> Row {
-        let theta = d.theta.unwrap_or(f64::NAN);
-        let mut row = Row {
-            t: d.t,
-            mode: d.mode,
-            requested_mode: d.requested_mode,
-            status: d.status.bits(),
-            head_status: d.head_status,
-            head_true: nan3(),
-            head_raw: d.head_raw.map_or(nan3(), |h| h.0),
-            head_used: d.head_used.unwrap_or(nan3()),
-            target: d.target,
-            ee: d.ee_position,
-            error: d.position_error,
-            theta,
-            e_rp: d.pointing_error.unwrap_or(f64::NAN),
-            pointing_rad: if theta.is_nan() { f64::NAN } else { (theta - d.theta_d).max(0.0) },
-            ee_reaction: d.ee_reaction,
-            d_min: [f64::NAN; MAX_CONTROL_POINTS],
-            risk: [f64::NAN; MAX_CONTROL_POINTS],
-            nearest: [nan3(); MAX_CONTROL_POINTS],
-            sns: d.sns_status.map_or("none", |s| s.as_str()),
-            scale: [f64::NAN; MAX_DOF],
-            q: [f64::NAN; MAX_DOF],
-            qd: [f64::NAN; MAX_DOF],
-            qdd: [f64::NAN; MAX_DOF],
-            s1: d.s1,
-            s2: d.s2,
-            saturated: d.saturated,
+    /// A row of the controller's diagnostics, its ground truth not yet filled in.
+    pub fn new(diag: &Diagnostics) -> Row {
+        Row {
+            diag: *diag,
+            head_true: Vector3::repeat(f64::NAN),
             gt_human: f64::INFINITY,
             gt_obstacles: f64::INFINITY,
             cp_truth: [f64::NAN; MAX_CONTROL_POINTS],
@@ -130,14 +54,7 @@ impl Row {
             reachable: true,
             moving: false,
             step_wall_s: 0.0,
-        };
-        row.d_min[..ncp].copy_from_slice(&d.d_min[..ncp]);
-        row.risk[..ncp].copy_from_slice(&d.risk[..ncp]);
-        row.scale[..n].copy_from_slice(&d.scale[..n]);
-        row.q[..n].copy_from_slice(&d.q[..n]);
-        row.qd[..n].copy_from_slice(&d.qd[..n]);
-        row.qdd[..n].copy_from_slice(&d.qdd[..n]);
-        row
+        }
     }
 }
 

@@ -615,22 +615,16 @@ impl Simulation {
     /// The cycle's row: the controller's diagnostics and the ground truth at `t`.
     fn record_cycle(&mut self, k: usize, t: f64, step_wall: f64) {
         let model = &self.world.model;
-        let (n, ncp) = (model.dof(), model.control_points.len());
         let params = self.controller.params();
         let diag = self.controller.diagnostics();
         let kin = self.controller.kinematics();
         self.world.scene(t, &mut self.now_scene);
-        let mut row = Row::from_diagnostics(diag, n, ncp);
+        let mut row = Row::new(diag);
         if std::mem::take(&mut self.guard_braked) {
-            row.status |= StepStatus::GUARD_BRAKED.bits();
+            row.diag.status |= StepStatus::GUARD_BRAKED;
             self.record.guard_interventions += 1;
         }
         row.step_wall_s = step_wall;
-        for (i, pd) in self.controller.distances().iter().enumerate().take(ncp) {
-            if let Some(p) = pd.nearest {
-                row.nearest[i] = p;
-            }
-        }
         row.head_true = self.world.head(t).position;
         row.moving = self.world.moving(t);
         row.reachable = (diag.target - kin.shoulder(model)).norm() <= self.record.reach - 0.02;

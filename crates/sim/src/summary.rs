@@ -102,14 +102,14 @@ pub fn still_phases(record: &Record) -> Vec<(usize, usize)> {
     let still = |r: &crate::record::Row| {
         !r.moving
             && !r.obstructed
-            && r.head_status == HeadStatus::Tracking
-            && matches!(r.mode, Mode::Follow | Mode::Stop)
+            && r.diag.head_status == HeadStatus::Tracking
+            && matches!(r.diag.mode, Mode::Follow | Mode::Stop)
     };
     let min_len = (SETTLE_S / record.period).round() as usize;
     let mut out = Vec::new();
     let mut start = None;
     for (k, r) in record.rows.iter().enumerate() {
-        let switched = k > 0 && record.rows[k - 1].mode != r.mode;
+        let switched = k > 0 && record.rows[k - 1].diag.mode != r.diag.mode;
         if let Some(s) = start
             && (!still(r) || switched)
         {
@@ -142,27 +142,27 @@ impl Summary {
         let unobstructed = || rows.iter().filter(|r| !r.obstructed && r.reachable);
         let (mut n, mut sum2, mut max) = (0usize, 0.0, 0.0f64);
         for r in unobstructed() {
-            let e = r.error.norm();
+            let e = r.diag.position_error.norm();
             n += 1;
             sum2 += e * e;
             max = max.max(e);
         }
         let rms = if n > 0 { (sum2 / n as f64).sqrt() } else { f64::NAN };
         let (mut np, mut sum2p) = (0usize, 0.0);
-        for r in unobstructed().filter(|r| r.pointing_rad.is_finite()) {
+        for p in unobstructed().filter_map(|r| r.diag.pointing_excess()).filter(|p| p.is_finite()) {
             np += 1;
-            sum2p += r.pointing_rad * r.pointing_rad;
+            sum2p += p * p;
         }
         let settled = still_phases(record)
             .iter()
-            .map(|&(_, e)| rows[e - 1].error.norm())
+            .map(|&(_, e)| rows[e - 1].diag.position_error.norm())
             .fold(None, |acc: Option<f64>, e| Some(acc.map_or(e, |a| a.max(e))));
         let eps = episodes(record);
         let mut reconvergence = Vec::new();
         for (i, &(s, e)) in eps.iter().enumerate() {
-            let threshold = RECONVERGED_M.max(rows[s.saturating_sub(1)].error.norm());
+            let threshold = RECONVERGED_M.max(rows[s.saturating_sub(1)].diag.position_error.norm());
             let limit = eps.get(i + 1).map_or(rows.len(), |next| next.0);
-            let back = (e..limit).find(|&k| rows[k].error.norm() <= threshold);
+            let back = (e..limit).find(|&k| rows[k].diag.position_error.norm() <= threshold);
             reconvergence.push(back.map(|k| (k - e) as f64 * record.period));
         }
         let sim = record.sim_time_s();
@@ -219,7 +219,7 @@ mod tests {
                 _ => (0.05 - (k - 1200) as f64 * 1e-4).max(0.001),
             };
             d.position_error = Vector3::new(e, 0.0, 0.0);
-            let mut r = Row::from_diagnostics(&d, 7, 9);
+            let mut r = Row::new(&d);
             r.obstructed = (1000..1200).contains(&k);
             r.gt_human = 0.5 - if r.obstructed { 0.3 } else { 0.0 };
             rows.push(r);
@@ -257,7 +257,8 @@ mod tests {
         assert_eq!(still_phases(&r), vec![(1200, 6000)]);
         assert!((s.position_error.settled_m.unwrap() - 0.001).abs() < 1e-12);
         // RMS and max over the unobstructed cycles, by direct sums.
-        let errs: Vec<f64> = r.rows.iter().filter(|x| !x.obstructed).map(|x| x.error.x).collect();
+        let errs: Vec<f64> =
+            r.rows.iter().filter(|x| !x.obstructed).map(|x| x.diag.position_error.x).collect();
         let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt();
         assert!((s.position_error.rms_unobstructed_m - rms).abs() < 1e-12);
         assert!((s.position_error.max_unobstructed_m - 0.05).abs() < 1e-12); // first cycle after
@@ -267,7 +268,7 @@ mod tests {
         // A mode switch splits a still phase.
         let mut r2 = r.clone();
         for row in &mut r2.rows[3000..] {
-            row.mode = Mode::Stop;
+            row.diag.mode = Mode::Stop;
         }
         assert_eq!(still_phases(&r2), vec![(3000, 6000)]);
     }

@@ -80,6 +80,7 @@ fn a_short_run_writes_every_output() {
         "/target",
         "/ee",
         "/distances",
+        "/diagnostics",
         "/camera/depth/image_raw",
     ] {
         assert!(topics.get(t).copied().unwrap_or(0) > 0, "{t}: {topics:?}");
@@ -103,6 +104,8 @@ fn two_cameras_feed_the_controller() {
     // After the first frames of both cameras (latency 40 ms), depth is never stale or rejected.
     let stale = tandem_control::StepStatus::DEPTH_STALE.bits()
         | tandem_control::StepStatus::DEPTH_REJECTED.bits();
-    assert!(record.rows.iter().filter(|r| r.t > 0.1).all(|r| r.status & stale == 0));
-    assert!(record.rows.iter().take(5).all(|r| r.status & stale != 0));
+    assert!(
+        record.rows.iter().filter(|r| r.diag.t > 0.1).all(|r| r.diag.status.bits() & stale == 0)
+    );
+    assert!(record.rows.iter().take(5).all(|r| r.diag.status.bits() & stale != 0));
 }

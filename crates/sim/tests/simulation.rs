@@ -13,7 +13,7 @@ fn options(duration: f64) -> RunOptions {
 
 fn key(rows: &[tandem_sim::Row]) -> Vec<String> {
     rows.iter()
-        .map(|r| format!("{:?} {:?} {:?} {:?}", r.q, r.target, r.d_min, r.cp_truth))
+        .map(|r| format!("{:?} {:?} {:?} {:?}", r.diag.q, r.diag.target, r.diag.d_min, r.cp_truth))
         .collect()
 }
 
@@ -95,7 +95,7 @@ fn a_live_session_keeps_only_the_latest_row() {
     for k in 0..100 {
         sim.step().unwrap();
         assert_eq!(sim.record().rows.len(), 1);
-        assert!((sim.last_row().unwrap().t - k as f64 * 0.005).abs() < 1e-9);
+        assert!((sim.last_row().unwrap().diag.t - k as f64 * 0.005).abs() < 1e-9);
     }
     assert!(!sim.scene().is_empty());
 }

@@ -1,27 +1,28 @@
 //! The live-inputs session: a [`Runtime`] (the control loop on its own real-time thread) with
 //! whatever robot port it was started with. The page's head stream replaces the head input;
-//! without it, an optional scripted [`World`] plays the operator (a dry run with the simulated
-//! robot), else the head input stays empty and the controller stops (head lost).
+//! without it, an optional [`OperatorScript`] plays the operator (a dry run with the simulated
+//! robot: `sim_session::dry_run`), else the head input stays empty and the controller stops
+//! (head lost). Nothing here needs the simulator.
 
 use std::time::{Duration, Instant};
 
 use tandem_control::runtime::{OperatorCommand, Runtime, RuntimeIo};
 use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
 use tandem_model::RobotModel;
-use tandem_sim::World;
-use tandem_sim::geometry::Solid;
 
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
 use crate::session::{Session, View};
 use crate::state::WireSolid;
 
-/// A scripted operator for a dry run: the world and the length of its script (looped).
-pub struct Script {
-    /// The world (operator and obstacles).
-    pub world: World,
-    /// The script's length (s): the world's time is the runtime's modulo this.
-    pub duration_s: f64,
+/// A scripted operator for a dry run, looped.
+pub trait OperatorScript: Send {
+    /// The script's length (s): its time is the runtime's modulo this (0: not looped).
+    fn duration_s(&self) -> f64;
+    /// The operator's head at script time `t`.
+    fn head(&self, t: f64) -> HeadSample;
+    /// The operator's body and the obstacles at script time `t`, as the page draws them.
+    fn solids(&mut self, t: f64, operator: &mut Vec<WireSolid>, obstacles: &mut Vec<WireSolid>);
 }
 
 /// The live session.
@@ -33,8 +34,7 @@ pub struct RuntimeSession {
     seq: u64,
     head: Option<HeadSample>,
     head_sent: bool,
-    script: Option<Script>,
-    scene: Vec<Solid>,
+    script: Option<Box<dyn OperatorScript>>,
     calibration: Calibration,
 }
 
@@ -49,7 +49,7 @@ impl RuntimeSession {
         io: RuntimeIo,
         model: RobotModel,
         params: ControllerParams,
-        script: Option<Script>,
+        script: Option<Box<dyn OperatorScript>>,
         calibration: Calibration,
     ) -> RuntimeSession {
         RuntimeSession {
@@ -61,13 +61,12 @@ impl RuntimeSession {
             head: None,
             head_sent: true,
             script,
-            scene: Vec::new(),
             calibration,
         }
     }
 
     fn script_time(&self, t: f64) -> Option<f64> {
-        self.script.as_ref().map(|s| if s.duration_s > 0.0 { t % s.duration_s } else { t })
+        self.script.as_ref().map(|s| if s.duration_s() > 0.0 { t % s.duration_s() } else { t })
     }
 }
 
@@ -104,13 +103,7 @@ impl Session for RuntimeSession {
                 self.head_sent = true;
             }
         } else if let (Some(tw), Some(s)) = (self.script_time(now), &self.script) {
-            let pose = s.world.head(tw);
-            self.io.head.publish(Some(HeadSample {
-                t: now,
-                position: pose.position,
-                rotation: pose.rotation,
-                valid: true,
-            }));
+            self.io.head.publish(Some(HeadSample { t: now, ..s.head(tw) }));
         }
         Ok(())
     }
@@ -165,48 +158,14 @@ impl Session for RuntimeSession {
             .as_ref()
             .map_or(0, |r| r.stats.deadline_misses.load(std::sync::atomic::Ordering::Relaxed));
         let now = self.now();
-        if let (Some(tw), Some(s)) = (self.script_time(now), &self.script) {
-            s.world.scene(tw, &mut self.scene);
-            let parts = tandem_sim::world::BODY_PARTS.min(self.scene.len());
-            let obstacles = s.world.obstacles.len().min(self.scene.len() - parts);
-            out.operator.extend(self.scene[..parts].iter().map(WireSolid::from_solid));
-            out.obstacles
-                .extend(self.scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
+        if let Some(tw) = self.script_time(now)
+            && let Some(s) = &mut self.script
+        {
+            s.solids(tw, &mut out.operator, &mut out.obstacles);
         }
     }
 
     fn default_calibration(&self) -> Calibration {
         self.calibration
     }
-}
-
-/// The operator's floor point at the start of `scenario`: where the default calibration puts
-/// the headset's reference-space origin.
-pub fn operator_origin(scenario: &tandem_sim::Scenario) -> nalgebra::Vector3<f64> {
-    let [x, y] = scenario.operator.keyframe.first().and_then(|k| k.position).unwrap_or([1.3, 0.0]);
-    nalgebra::Vector3::new(x, y, scenario.world.floor_z)
-}
-
-/// A dry run: `scenario`'s robot, controller and scripted operator under the real-time
-/// runtime, with the simulated robot as the robot port and no obstacle sensing
-/// ([`tandem_control::Perception::Disabled`]: never near a person).
-pub fn dry_run(scenario: &tandem_sim::Scenario) -> Result<RuntimeSession, String> {
-    let world = World::new(scenario).map_err(|e| e.to_string())?;
-    let model = world.model.clone();
-    let params = scenario.controller.clone();
-    let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
-    let robot =
-        tandem_sim::robot::SimRobot::new(&model, &q0, params.period).map_err(|e| e.to_string())?;
-    let controller = tandem_control::Controller::new(
-        model.clone(),
-        params.clone(),
-        tandem_control::Perception::Disabled,
-    )
-    .map_err(|e| e.to_string())?;
-    let port = tandem_sim::live::SimRobotPort::new(robot, controller.joint_limits(), params.period)
-        .map_err(|e| e.to_string())?;
-    let (runtime, io) = Runtime::start(controller, port, 0, (1, 1)).map_err(|e| e.to_string())?;
-    let calibration = Calibration::standing_at(operator_origin(scenario));
-    let script = Script { world, duration_s: scenario.duration_s };
-    Ok(RuntimeSession::new(runtime, io, model, params, Some(script), calibration))
 }

@@ -9,11 +9,11 @@ use tandem_depth::{Camera, DepthImage};
 use tandem_model::RobotModel;
 use tandem_sim::geometry::Solid;
 use tandem_sim::world::BODY_PARTS;
-use tandem_sim::{RunOptions, Scenario, Simulation};
+use tandem_sim::{RunOptions, Scenario, Simulation, World};
 
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
-use crate::runtime_session::operator_origin;
+use crate::runtime_session::{OperatorScript, RuntimeSession};
 use crate::session::{Session, View};
 use crate::state::{WireSolid, depth_risk};
 
@@ -204,9 +204,9 @@ pub fn simulation_view(
     let parts = BODY_PARTS.min(scene.len());
     let obstacles = snapshot.obstacles.min(scene.len() - parts);
     out.operator.clear();
-    out.operator.extend(scene[..parts].iter().map(WireSolid::from_solid));
+    out.operator.extend(scene[..parts].iter().map(wire));
     out.obstacles.clear();
-    out.obstacles.extend(scene[parts..parts + obstacles].iter().map(WireSolid::from_solid));
+    out.obstacles.extend(scene[parts..parts + obstacles].iter().map(wire));
     points.clear();
     let delivered = || {
         snapshot
@@ -231,4 +231,76 @@ pub fn simulation_view(
     }
     out.depth_points.clear();
     depth_risk(points.iter().copied(), &snapshot.diagnostics, model, params, &mut out.depth_points);
+}
+
+/// The wire form of a simulator solid.
+fn wire(s: &Solid) -> WireSolid {
+    match *s {
+        Solid::Capsule { a, b, radius } => {
+            WireSolid::Capsule { a: a.into(), b: b.into(), r: radius }
+        }
+        Solid::Cuboid { center, rotation, half } => WireSolid::Box {
+            center: center.into(),
+            rotation: std::array::from_fn(|k| rotation[(k / 3, k % 3)]),
+            half: half.into(),
+        },
+    }
+}
+
+/// The simulator's world playing the operator of a dry run.
+struct WorldScript {
+    world: World,
+    duration_s: f64,
+    scene: Vec<Solid>,
+}
+
+impl OperatorScript for WorldScript {
+    fn duration_s(&self) -> f64 {
+        self.duration_s
+    }
+
+    fn head(&self, t: f64) -> HeadSample {
+        let pose = self.world.head(t);
+        HeadSample { t, position: pose.position, rotation: pose.rotation, valid: true }
+    }
+
+    fn solids(&mut self, t: f64, operator: &mut Vec<WireSolid>, obstacles: &mut Vec<WireSolid>) {
+        self.world.scene(t, &mut self.scene);
+        let parts = BODY_PARTS.min(self.scene.len());
+        let n = self.world.obstacles.len().min(self.scene.len() - parts);
+        operator.extend(self.scene[..parts].iter().map(wire));
+        obstacles.extend(self.scene[parts..parts + n].iter().map(wire));
+    }
+}
+
+/// The operator's floor point at the start of `scenario`: where the default calibration puts
+/// the headset's reference-space origin.
+pub fn operator_origin(scenario: &Scenario) -> nalgebra::Vector3<f64> {
+    let [x, y] = scenario.operator.keyframe.first().and_then(|k| k.position).unwrap_or([1.3, 0.0]);
+    nalgebra::Vector3::new(x, y, scenario.world.floor_z)
+}
+
+/// A dry run: `scenario`'s robot, controller and scripted operator under the real-time
+/// runtime, with the simulated robot as the robot port and no obstacle sensing
+/// ([`tandem_control::Perception::Disabled`]: never near a person).
+pub fn dry_run(scenario: &Scenario) -> Result<RuntimeSession, String> {
+    let world = World::new(scenario).map_err(|e| e.to_string())?;
+    let model = world.model.clone();
+    let params = scenario.controller.clone();
+    let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
+    let robot =
+        tandem_sim::robot::SimRobot::new(&model, &q0, params.period).map_err(|e| e.to_string())?;
+    let controller = tandem_control::Controller::new(
+        model.clone(),
+        params.clone(),
+        tandem_control::Perception::Disabled,
+    )
+    .map_err(|e| e.to_string())?;
+    let port = tandem_sim::live::SimRobotPort::new(robot, controller.joint_limits(), params.period)
+        .map_err(|e| e.to_string())?;
+    let (runtime, io) = tandem_control::runtime::Runtime::start(controller, port, 0, (1, 1))
+        .map_err(|e| e.to_string())?;
+    let calibration = Calibration::standing_at(operator_origin(scenario));
+    let script = WorldScript { world, duration_s: scenario.duration_s, scene: Vec::new() };
+    Ok(RuntimeSession::new(runtime, io, model, params, Some(Box::new(script)), calibration))
 }

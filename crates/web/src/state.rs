@@ -5,7 +5,8 @@
 
 use nalgebra::Vector3;
 use serde::Serialize;
-use tandem_control::{ControllerParams, Diagnostics, Mode, tasks};
+use tandem_control::columns::{COLUMNS, Value};
+use tandem_control::{ControllerParams, Diagnostics, tasks};
 use tandem_depth::DistanceParams;
 use tandem_model::{KinematicsData, MAX_DOF, RobotModel, forward_kinematics};
 
@@ -35,22 +36,6 @@ pub enum WireSolid {
         /// Half extents.
         half: [f64; 3],
     },
-}
-
-impl WireSolid {
-    /// The wire form of a simulator solid.
-    pub fn from_solid(s: &tandem_sim::geometry::Solid) -> WireSolid {
-        match *s {
-            tandem_sim::geometry::Solid::Capsule { a, b, radius } => {
-                WireSolid::Capsule { a: a.into(), b: b.into(), r: radius }
-            }
-            tandem_sim::geometry::Solid::Cuboid { center, rotation, half } => WireSolid::Box {
-                center: center.into(),
-                rotation: std::array::from_fn(|k| rotation[(k / 3, k % 3)]),
-                half: half.into(),
-            },
-        }
-    }
 }
 
 /// Everything one snapshot is built from.
@@ -96,13 +81,42 @@ fn v3(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
 }
 
+/// A control point's ball (its clearance, risk and nearest point are the record's `d_min`,
+/// `risk` and `nearest`, in the same order).
 #[derive(Serialize)]
 struct ControlPointOut {
     p: [f64; 3],
     r: f64,
-    clearance: Option<f64>,
-    risk: f64,
-    nearest: Option<[f64; 3]>,
+}
+
+/// The controller's record of the cycle, every column of [`COLUMNS`] under its name: numbers
+/// that are not finite as `null`, vectors as `[x, y, z]` (`null` when there is none),
+/// per-joint and per-point values as arrays.
+struct RecordOut<'a>(&'a Diagnostics);
+
+impl Serialize for RecordOut<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite()).then(|| v3(v));
+        let mut m = s.serialize_map(Some(COLUMNS.len()))?;
+        for c in &COLUMNS {
+            match (c.read)(self.0) {
+                Value::Number(x) => m.serialize_entry(c.name, &fin(x))?,
+                Value::Count(k) => m.serialize_entry(c.name, &k)?,
+                Value::Label(l) => m.serialize_entry(c.name, l)?,
+                Value::Vector(v) => m.serialize_entry(c.name, &finite(&v))?,
+                Value::Joints(xs) | Value::Points(xs) => {
+                    let xs: Vec<Option<f64>> = xs.iter().map(|x| fin(*x)).collect();
+                    m.serialize_entry(c.name, &xs)?
+                }
+                Value::PointVectors(vs) => {
+                    let vs: Vec<Option<[f64; 3]>> = vs.iter().map(|v| v.as_ref().map(v3)).collect();
+                    m.serialize_entry(c.name, &vs)?
+                }
+            }
+        }
+        m.end()
+    }
 }
 
 #[derive(Serialize)]
@@ -111,32 +125,21 @@ struct State<'a> {
     version: u32,
     seq: u64,
     session: &'static str,
-    t: f64,
-    mode: Mode,
-    requested_mode: Mode,
+    #[serde(flatten)]
+    record: RecordOut<'a>,
     theta_d_deg: f64,
-    status: Vec<&'static str>,
+    conditions: Vec<&'static str>,
     warnings: Vec<&'static str>,
-    head_status: &'static str,
     head_source: &'static str,
-    head: Option<[f64; 3]>,
-    head_used: Option<[f64; 3]>,
     line_of_sight: Option<[f64; 3]>,
-    q: &'a [f64],
-    qd: &'a [f64],
     robot: Vec<WireSolid>,
     operator: &'a [WireSolid],
     obstacles: &'a [WireSolid],
     depth_points: Vec<f64>,
     control_points: Vec<ControlPointOut>,
-    ee: [f64; 3],
-    target: [f64; 3],
-    repulsion: [f64; 3],
     sphere: Sphere,
     circle: Vec<[f64; 3]>,
     planned: Vec<[f64; 3]>,
-    errors: Errors,
-    ssm: Ssm,
     deadline_misses: u64,
     robot_link: Option<&'a crate::session::RobotLink>,
     calibration: CalibrationOut,
@@ -147,22 +150,6 @@ struct State<'a> {
 struct Sphere {
     center: [f64; 3],
     radius: f64,
-}
-
-#[derive(Serialize)]
-struct Errors {
-    position_m: f64,
-    pointing: Option<f64>,
-    theta_deg: Option<f64>,
-    reaction_m_s: f64,
-}
-
-#[derive(Serialize)]
-struct Ssm {
-    margin_m: Option<f64>,
-    protective_distance_m: f64,
-    speed_limit_m_s: Option<f64>,
-    min_clearance_m: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -254,9 +241,6 @@ impl StateBuilder {
             .map(|i| ControlPointOut {
                 p: v3(&d.control_point[i]),
                 r: model.control_points[i].radius,
-                clearance: fin(d.d_min[i]),
-                risk: d.risk[i],
-                nearest: d.nearest[i].as_ref().map(v3),
             })
             .collect();
         let mut depth_points = Vec::with_capacity(inp.view.depth_points.len() * 4);
@@ -286,11 +270,6 @@ impl StateBuilder {
         if inp.session_error.is_some() {
             warnings.push("session_stopped");
         }
-        let head_status = match d.head_status {
-            tandem_control::HeadStatus::Tracking => "tracking",
-            tandem_control::HeadStatus::Holding => "holding",
-            tandem_control::HeadStatus::Lost => "lost",
-        };
         self.seq += 1;
         let c = inp.calibration;
         let state = State {
@@ -298,42 +277,20 @@ impl StateBuilder {
             version: PROTOCOL_VERSION,
             seq: self.seq,
             session: inp.kind,
-            t: d.t,
-            mode: d.mode,
-            requested_mode: d.requested_mode,
+            record: RecordOut(d),
             theta_d_deg: p.theta_d_deg,
-            status: d.status.names().collect(),
+            conditions: d.status.names().collect(),
             warnings,
-            head_status,
             head_source: inp.head_source,
-            head: d.head_raw.map(|(p, _)| v3(&p)),
-            head_used: d.head_used.as_ref().map(v3),
             line_of_sight: d.head_raw.map(|(_, z)| v3(&z)),
-            q: &d.q[..n],
-            qd: &d.qd[..n],
             robot,
             operator: &inp.view.operator,
             obstacles: &inp.view.obstacles,
             depth_points,
             control_points,
-            ee: v3(&d.ee_position),
-            target: v3(&d.target),
-            repulsion: v3(&d.ee_repulsion),
             sphere,
             circle,
             planned,
-            errors: Errors {
-                position_m: d.position_error.norm(),
-                pointing: d.pointing_error.and_then(fin),
-                theta_deg: d.theta.map(f64::to_degrees).and_then(fin),
-                reaction_m_s: d.ee_reaction,
-            },
-            ssm: Ssm {
-                margin_m: fin(d.ssm_margin),
-                protective_distance_m: d.ssm_protective_distance,
-                speed_limit_m_s: fin(d.ssm_speed_limit),
-                min_clearance_m: fin(d.min_clearance),
-            },
             deadline_misses: inp.view.deadline_misses,
             robot_link: inp.view.robot_link.as_ref(),
             calibration: CalibrationOut {
@@ -413,7 +370,7 @@ mod tests {
         assert_eq!(v["robot"].as_array().unwrap().len(), model.collision.len());
         assert_eq!(v["q"].as_array().unwrap().len(), 7);
         // The planned path starts at the end effector (zero velocity: it stays there).
-        let ee = &v["ee"];
+        let ee = &v["ee_position"];
         for p in v["planned"].as_array().unwrap() {
             for k in 0..3 {
                 assert!((p[k].as_f64().unwrap() - ee[k].as_f64().unwrap()).abs() < 1e-9);
@@ -436,7 +393,8 @@ mod tests {
             }
         }
         // No depth: clearances are null, never a non-JSON number.
-        assert!(v["control_points"][0]["clearance"].is_null());
+        assert!(v["d_min"][0].is_null());
+        assert!(v["min_clearance"].is_null());
         assert_eq!(v["head_status"], "tracking");
     }
 

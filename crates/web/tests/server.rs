@@ -25,7 +25,7 @@ fn web_root() -> PathBuf {
 
 fn start(bind: &str) -> Server {
     let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
-    start_with(bind, Box::new(tandem_web::runtime_session::dry_run(&scenario).unwrap()))
+    start_with(bind, Box::new(tandem_web::sim_session::dry_run(&scenario).unwrap()))
 }
 
 fn start_with(bind: &str, session: Box<dyn tandem_web::Session>) -> Server {
@@ -177,8 +177,12 @@ fn hello_welcome_then_versioned_state_snapshots() {
     let model = tandem_model::RobotModel::builtin("lwr4").unwrap();
     assert_eq!(s["robot"].as_array().unwrap().len(), model.collision.len());
     assert_eq!(s["q"].as_array().unwrap().len(), 7);
-    for key in ["target", "ee", "repulsion", "planned", "sphere", "ssm", "errors", "calibration"] {
+    for key in ["target", "ee_position", "ee_repulsion", "planned", "sphere", "calibration"] {
         assert!(!s[key].is_null(), "state has {key}");
+    }
+    // The controller's record under the columns' names, every one of them.
+    for c in &tandem_control::columns::COLUMNS {
+        assert!(s.get(c.name).is_some(), "state has the column {}", c.name);
     }
     assert!(!s["operator"].as_array().unwrap().is_empty(), "the scripted operator is drawn");
     // Snapshots keep coming at about the state rate.
@@ -218,7 +222,7 @@ fn a_wrong_version_is_refused_and_closed() {
 #[test]
 fn a_connection_without_hello_is_closed_after_the_timeout() {
     let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
-    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    let session = tandem_web::sim_session::dry_run(&scenario).unwrap();
     let limits = Limits { hello_timeout_s: 0.3, ..Limits::default() };
     let server = start_limited("127.0.0.1:0", Box::new(session), limits);
     let mut ws = connect(server.local_addr());
@@ -368,7 +372,7 @@ fn the_head_stream_becomes_the_head_input_and_the_target_follows_it() {
         s["head_source"] == "xr" && s["head_status"] == "tracking"
     });
     let head: Vec<f64> =
-        s["head"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        s["head_raw"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     let expected = [1.35, 0.0, 0.8];
     for k in 0..3 {
         assert!((head[k] - expected[k]).abs() < 1e-6, "{head:?}");
@@ -381,7 +385,7 @@ fn the_head_stream_becomes_the_head_input_and_the_target_follows_it() {
         s["target"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
     stream_head(&mut xr, &mut t_ms, [-0.3, 1.6, 0.0], yaw(0.3), 25);
     let s = state_where(&mut other, 3.0, |s| {
-        (s["head"][1].as_f64().unwrap() + 0.3).abs() < 1e-6 && s["head_status"] == "tracking"
+        (s["head_raw"][1].as_f64().unwrap() + 0.3).abs() < 1e-6 && s["head_status"] == "tracking"
     });
     let after: Vec<f64> =
         s["target"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
@@ -527,7 +531,7 @@ fn the_simulated_session_streams_depth_points_obstacles_and_takes_commands() {
 #[test]
 fn an_unbuilt_page_is_a_clear_error_naming_the_build_command() {
     let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
-    let session = tandem_web::runtime_session::dry_run(&scenario).unwrap();
+    let session = tandem_web::sim_session::dry_run(&scenario).unwrap();
     let empty = std::env::temp_dir().join(format!("tandem-web-empty-{}", std::process::id()));
     std::fs::create_dir_all(&empty).unwrap();
     let config = ServerConfig {
@@ -620,7 +624,7 @@ fn under_tls_the_page_health_and_the_websocket_are_served_with_the_kept_certific
     let source = tandem_web::TlsSource::SelfSigned { dir: dir.clone(), extra_ips: vec![] };
     let tls = tandem_web::Tls::load(&source).unwrap();
     let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
-    let session = Box::new(tandem_web::runtime_session::dry_run(&scenario).unwrap());
+    let session = Box::new(tandem_web::sim_session::dry_run(&scenario).unwrap());
     let config = ServerConfig {
         bind: "127.0.0.1:0".parse().unwrap(),
         page: Page::Dir(web_root()),

@@ -14,6 +14,7 @@ use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use tandem_control::columns::{self, NAN3};
 use tandem_model::{KinematicsData, RobotModel, forward_kinematics};
 
 use crate::record::Record;
@@ -71,6 +72,24 @@ float64 x
 float64 y
 float64 z
 float64 w
+";
+
+const DIAGNOSTIC_DEFS: &str =
+    "================================================================================
+MSG: diagnostic_msgs/DiagnosticStatus
+byte OK=0
+byte WARN=1
+byte ERROR=2
+byte STALE=3
+byte level
+string name
+string message
+string hardware_id
+KeyValue[] values
+================================================================================
+MSG: diagnostic_msgs/KeyValue
+string key
+string value
 ";
 
 /// The ROS 2 messages written, as serde types encoded by `cdr-encoding` — the CDR
@@ -154,6 +173,30 @@ mod msg {
         pub d_min: Cow<'a, [f64]>,
         pub risk: Cow<'a, [f64]>,
         pub ground_truth: Cow<'a, [f64]>,
+    }
+
+    /// `diagnostic_msgs/KeyValue`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct KeyValue {
+        pub key: String,
+        pub value: String,
+    }
+
+    /// `diagnostic_msgs/DiagnosticStatus`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct DiagnosticStatus<'a> {
+        pub level: u8,
+        pub name: Cow<'a, str>,
+        pub message: String,
+        pub hardware_id: Cow<'a, str>,
+        pub values: Vec<KeyValue>,
+    }
+
+    /// `diagnostic_msgs/DiagnosticArray`.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    pub struct DiagnosticArray<'a> {
+        pub header: Header<'a>,
+        pub status: Vec<DiagnosticStatus<'a>>,
     }
 
     /// `sensor_msgs/Image`.
@@ -240,6 +283,11 @@ fn write_to<W: Write + Seek>(record: &Record, model: &RobotModel, w: W) -> std::
         ),
         "/distances",
     )?;
+    let diagnostics = channel(
+        "diagnostic_msgs/msg/DiagnosticArray",
+        format!("std_msgs/Header header\nDiagnosticStatus[] status\n{HEADER_DEF}{DIAGNOSTIC_DEFS}"),
+        "/diagnostics",
+    )?;
     let image = channel(
         "sensor_msgs/msg/Image",
         format!(
@@ -270,7 +318,7 @@ fn write_to<W: Write + Seek>(record: &Record, model: &RobotModel, w: W) -> std::
     let ncp = record.control_points.len();
     let mut frames = record.frames.iter().peekable();
     for r in record.rows.iter().step_by(EVERY) {
-        while let Some(f) = frames.next_if(|f| f.t <= r.t) {
+        while let Some(f) = frames.next_if(|f| f.t <= r.diag.t) {
             let message = msg::Image {
                 header: msg::Header::new(f.t, "camera_depth_optical_frame"),
                 height: f.height,
@@ -283,21 +331,21 @@ fn write_to<W: Write + Seek>(record: &Record, model: &RobotModel, w: W) -> std::
             put(&mut mcap, image, f.t, &cdr(&message)?)?;
         }
         let message = msg::JointState {
-            header: msg::Header::new(r.t, ""),
+            header: msg::Header::new(r.diag.t, ""),
             name: record.joint_names.as_slice().into(),
-            position: r.q[..n].into(),
-            velocity: r.qd[..n].into(),
+            position: r.diag.q[..n].into(),
+            velocity: r.diag.qd[..n].into(),
             effort: (&[][..]).into(),
         };
-        put(&mut mcap, joint_states, r.t, &cdr(&message)?)?;
-        if forward_kinematics(model, &mut kin, &r.q[..n], &zero).is_ok() {
+        put(&mut mcap, joint_states, r.diag.t, &cdr(&message)?)?;
+        if forward_kinematics(model, &mut kin, &r.diag.q[..n], &zero).is_ok() {
             let transforms = model
                 .frames
                 .iter()
                 .map(|f| {
                     let p = kin.body_pose(f.body) * f.placement;
                     msg::TransformStamped {
-                        header: msg::Header::new(r.t, "world"),
+                        header: msg::Header::new(r.diag.t, "world"),
                         child_frame_id: f.name.as_str().into(),
                         transform: pose(
                             &p.translation.vector,
@@ -306,25 +354,46 @@ fn write_to<W: Write + Seek>(record: &Record, model: &RobotModel, w: W) -> std::
                     }
                 })
                 .collect();
-            put(&mut mcap, tf, r.t, &cdr(&msg::TfMessage { transforms })?)?;
+            put(&mut mcap, tf, r.diag.t, &cdr(&msg::TfMessage { transforms })?)?;
         }
-        for (ch, p) in poses.iter().zip([r.head_true, r.head_used, r.target, r.ee]) {
+        for (ch, p) in poses.iter().zip([
+            r.head_true,
+            r.diag.head_used.unwrap_or(NAN3),
+            r.diag.target,
+            r.diag.ee_position,
+        ]) {
             if p.iter().all(|x| x.is_finite()) {
                 let message = msg::PoseStamped {
-                    header: msg::Header::new(r.t, "world"),
+                    header: msg::Header::new(r.diag.t, "world"),
                     pose: pose(&p, &Matrix3::identity()),
                 };
-                put(&mut mcap, *ch, r.t, &cdr(&message)?)?;
+                put(&mut mcap, *ch, r.diag.t, &cdr(&message)?)?;
             }
         }
         let message = msg::ControlPointDistances {
-            header: msg::Header::new(r.t, "world"),
+            header: msg::Header::new(r.diag.t, "world"),
             name: record.control_points.as_slice().into(),
-            d_min: r.d_min[..ncp].into(),
-            risk: r.risk[..ncp].into(),
+            d_min: r.diag.d_min[..ncp].into(),
+            risk: r.diag.risk[..ncp].into(),
             ground_truth: r.cp_now[..ncp].into(),
         };
-        put(&mut mcap, distances, r.t, &cdr(&message)?)?;
+        put(&mut mcap, distances, r.diag.t, &cdr(&message)?)?;
+        // The controller's record as `tandem ros` publishes it (the columns' key-values).
+        let mut values = Vec::with_capacity(64);
+        columns::key_values(&r.diag, &record.control_points, |key, value| {
+            values.push(msg::KeyValue { key, value })
+        });
+        let message = msg::DiagnosticArray {
+            header: msg::Header::new(r.diag.t, ""),
+            status: vec![msg::DiagnosticStatus {
+                level: columns::level(r.diag.status),
+                name: "tandem: controller".into(),
+                message: columns::message(r.diag.status),
+                hardware_id: "".into(),
+                values,
+            }],
+        };
+        put(&mut mcap, diagnostics, r.diag.t, &cdr(&message)?)?;
     }
     mcap.finish().map_err(err)?;
     Ok(())
@@ -423,7 +492,7 @@ mod tests {
         let mut bytes = std::io::Cursor::new(Vec::new());
         write_to(&record, &model, &mut bytes).unwrap();
         let bytes = bytes.into_inner();
-        let (mut joints, mut images, mut tfs) = (0, 0, 0);
+        let (mut joints, mut images, mut tfs, mut diagnostics) = (0, 0, 0, 0);
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
             assert_eq!(&m.data[..4], &[0, 1, 0, 0], "CDR_LE");
@@ -434,9 +503,9 @@ mod tests {
                         cdr_encoding::from_bytes::<msg::JointState, LittleEndian>(payload).unwrap();
                     assert_eq!(used, payload.len());
                     let row = &record.rows[joints * EVERY];
-                    assert_eq!(js.header.stamp, msg::Time::at(row.t));
+                    assert_eq!(js.header.stamp, msg::Time::at(row.diag.t));
                     assert_eq!(&*js.name, record.joint_names.as_slice());
-                    assert_eq!(&*js.position, &row.q[..record.n]);
+                    assert_eq!(&*js.position, &row.diag.q[..record.n]);
                     assert!(js.effort.is_empty());
                     joints += 1;
                 }
@@ -457,10 +526,26 @@ mod tests {
                     assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9);
                     tfs += 1;
                 }
+                // The controller's record, decoded as the ROS 2 node's message type: what
+                // `tandem ros` publishes for the same cycle, key for key.
+                "/diagnostics" => {
+                    let (d, used) = cdr_encoding::from_bytes::<
+                        tandem_ros::msg::DiagnosticArray,
+                        LittleEndian,
+                    >(payload)
+                    .unwrap();
+                    assert_eq!(used, payload.len());
+                    let row = &record.rows[diagnostics * EVERY];
+                    let published =
+                        tandem_ros::publish::controller_status(&row.diag, &record.control_points);
+                    assert_eq!(d.status, vec![published]);
+                    diagnostics += 1;
+                }
                 _ => {}
             }
         }
         assert_eq!(joints, record.rows.len().div_ceil(EVERY));
+        assert_eq!(diagnostics, joints);
         assert!(images > 0 && tfs > 0, "{images} images, {tfs} tf");
     }
 }

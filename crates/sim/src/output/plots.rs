@@ -11,6 +11,8 @@ use std::sync::OnceLock;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use tandem_control::columns::NAN3;
+
 use crate::record::Record;
 
 /// Width and height of every plot \[px\].
@@ -168,7 +170,7 @@ fn time_series(
     label: &str,
     f: impl Fn(usize, &crate::record::Row) -> f64,
 ) -> Series {
-    (label.to_owned(), decimated(record).map(|(k, r)| (r.t, f(k, r))).collect())
+    (label.to_owned(), decimated(record).map(|(k, r)| (r.diag.t, f(k, r))).collect())
 }
 
 /// 3-D view of the traces.
@@ -246,9 +248,9 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
             x_label: "t [s]",
             y_label: "p_eed − p_ee [m]",
             series: vec![
-                time_series(record, "x", |_, r| r.error.x),
-                time_series(record, "y", |_, r| r.error.y),
-                time_series(record, "z", |_, r| r.error.z),
+                time_series(record, "x", |_, r| r.diag.position_error.x),
+                time_series(record, "y", |_, r| r.diag.position_error.y),
+                time_series(record, "z", |_, r| r.diag.position_error.z),
             ],
             equal_axes: false,
         },
@@ -258,8 +260,10 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
             x_label: "t [s]",
             y_label: "[rad]",
             series: vec![
-                time_series(record, "θ", |_, r| r.theta),
-                time_series(record, "max(0, θ − θ_d)", |_, r| r.pointing_rad),
+                time_series(record, "θ", |_, r| r.diag.theta.unwrap_or(f64::NAN)),
+                time_series(record, "max(0, θ − θ_d)", |_, r| {
+                    r.diag.pointing_excess().unwrap_or(f64::NAN)
+                }),
             ],
             equal_axes: false,
         },
@@ -268,7 +272,7 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
             title: format!("{name}: end-effector reaction magnitude"),
             x_label: "t [s]",
             y_label: "v(p_ee) [m/s]",
-            series: vec![time_series(record, "EE reaction", |_, r| r.ee_reaction)],
+            series: vec![time_series(record, "EE reaction", |_, r| r.diag.ee_reaction)],
             equal_axes: false,
         },
         Chart {
@@ -277,7 +281,9 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
             x_label: "t [s]",
             y_label: "1 − f",
             series: (0..record.n)
-                .map(|j| time_series(record, &format!("joint {}", j + 1), move |_, r| r.scale[j]))
+                .map(|j| {
+                    time_series(record, &format!("joint {}", j + 1), move |_, r| r.diag.scale[j])
+                })
                 .collect(),
             equal_axes: false,
         },
@@ -290,7 +296,7 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
                 time_series(record, "robot ↔ human (truth)", |_, r| r.gt_human.min(1.5)),
                 time_series(record, "robot ↔ obstacles (truth)", |_, r| r.gt_obstacles.min(1.5)),
                 time_series(record, "min D_min (depth, ∞ → ρ)", |_, r| {
-                    r.d_min.iter().copied().filter(|d| !d.is_nan()).fold(record.rho, f64::min)
+                    r.diag.d_min.iter().copied().filter(|d| !d.is_nan()).fold(record.rho, f64::min)
                 }),
             ],
             equal_axes: false,
@@ -306,9 +312,9 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
         y_label: "y [m]",
         series: vec![
             xy("head", |r| r.head_true),
-            xy("projection", |r| r.head_used),
-            xy("target", |r| r.target),
-            xy("EE", |r| r.ee),
+            xy("projection", |r| r.diag.head_used.unwrap_or(NAN3)),
+            xy("target", |r| r.diag.target),
+            xy("EE", |r| r.diag.ee_position),
         ],
         equal_axes: true,
     });
@@ -323,9 +329,9 @@ pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, Strin
             (|r: &crate::record::Row| r.head_true)
                 as fn(&crate::record::Row) -> nalgebra::Vector3<f64>,
         ),
-        ("projection", |r| r.head_used),
-        ("target", |r| r.target),
-        ("EE", |r| r.ee),
+        ("projection", |r| r.diag.head_used.unwrap_or(NAN3)),
+        ("target", |r| r.diag.target),
+        ("EE", |r| r.diag.ee_position),
     ]
     .iter()
     .map(|(l, f)| {

@@ -71,7 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let session: Box<dyn tandem_web::Session> = if let Some(listen) = args.fri_listen {
         Box::new(FriSession::start(&scenario, listen, &args.cycle_thread)?)
     } else if args.runtime {
-        Box::new(tandem_web::runtime_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
+        Box::new(tandem_web::sim_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
     } else {
         Box::new(tandem_web::sim_session::SimSession::new(&scenario).map_err(anyhow::Error::msg)?)
     };
@@ -267,6 +267,6 @@ impl Session for FriSession {
     }
 
     fn default_calibration(&self) -> Calibration {
-        Calibration::standing_at(tandem_web::runtime_session::operator_origin(&self.scenario))
+        Calibration::standing_at(tandem_web::sim_session::operator_origin(&self.scenario))
     }
 }
