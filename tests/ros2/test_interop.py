@@ -289,7 +289,7 @@ def test_bad_messages_are_rejected_and_the_node_survives(start):
     peer.mode_pub.publish(String(data="circle"))
     wait_status(
         peer,
-        lambda c: c["requested_mode"] == "circle" and abs(float(c["theta_d_deg"]) - 30.0) < 1e-6,
+        lambda c: c["requested_mode"] == "circle" and abs(math.degrees(float(c["theta_d"])) - 30.0) < 1e-6,
         3,
         "circle mode with theta_d 30",
     )

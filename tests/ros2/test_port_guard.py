@@ -170,6 +170,16 @@ def run_arm(domain, name, args, stop, results):
     arm = Arm(domain, name, **args)
     try:
         stop.wait(DURATION + 120)
+        # Drain: on a loaded machine this interpreter can lag behind the reliable stream; take
+        # what is still in flight until nothing new arrives for half a second (at most 20 s).
+        settle = time.time() + 20.0
+        while time.time() < settle:
+            with arm.lock:
+                seen = arm.commands
+            time.sleep(0.5)
+            with arm.lock:
+                if arm.commands == seen:
+                    break
     finally:
         with arm.lock:
             outcome = dict(

@@ -31,7 +31,7 @@ pub use calibration::Calibration;
 pub use limits::Limits;
 pub use page::Page;
 pub use server::{ServeError, Server, ServerConfig};
-pub use session::{Session, View};
+pub use session::{Session, SessionError, View};
 pub use tls::{Tls, TlsSource};
 
 /// The built page's folder, as laid out in the source tree (`web/dist`).

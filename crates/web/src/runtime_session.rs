@@ -12,7 +12,7 @@ use tandem_model::RobotModel;
 
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
-use crate::session::{Session, View};
+use crate::session::{Session, SessionError, View};
 use crate::state::WireSolid;
 
 /// A scripted operator for a dry run, looped.
@@ -95,7 +95,7 @@ impl Session for RuntimeSession {
         self.runtime.as_ref().map_or(0.0, Runtime::now)
     }
 
-    fn advance(&mut self, _dt: f64) -> Result<(), String> {
+    fn advance(&mut self, _dt: f64) -> Result<(), SessionError> {
         let now = self.now();
         if let Some(h) = self.head {
             if !self.head_sent {
@@ -108,12 +108,16 @@ impl Session for RuntimeSession {
         Ok(())
     }
 
-    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
+    fn apply(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<Applied, SessionError> {
         let current = self.diagnostics();
         let mut next = self.params.clone();
         if let Some(th) = theta_d_deg {
             next.theta_d_deg = th;
-            next.validate().map_err(|e| e.to_string())?;
+            next.validate()?;
         }
         let mode = mode.unwrap_or(current.requested_mode);
         self.seq += 1;
@@ -131,10 +135,7 @@ impl Session for RuntimeSession {
                 return Ok(Applied { mode, theta_d_deg: self.params.theta_d_deg });
             }
             if Instant::now() > deadline {
-                return Err(
-                    "the control loop did not take the command (is the robot state arriving?)"
-                        .into(),
-                );
+                return Err(SessionError::NotApplied);
             }
             std::thread::sleep(Duration::from_millis(2));
         }

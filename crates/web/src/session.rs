@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use nalgebra::Vector3;
-use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode};
+use tandem_control::{ControllerParams, Diagnostics, HeadSample, Mode, ParamError};
 use tandem_model::RobotModel;
 
 use crate::calibration::Calibration;
@@ -49,6 +49,27 @@ pub struct RobotLink {
     pub values: Vec<(String, String)>,
 }
 
+/// Why a session refused an operator choice or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The choice breaks a parameter rule (`θ_d` out of range); nothing was applied.
+    #[error(transparent)]
+    Parameters(#[from] ParamError),
+    /// The control loop did not take the choice within the wait.
+    #[error("the control loop did not take the command (is the robot state arriving?)")]
+    NotApplied,
+    /// The session's simulation, controller or robot link failed: it has stopped.
+    #[error("{0}")]
+    Stopped(Box<dyn std::error::Error + Send + Sync>),
+}
+
+impl SessionError {
+    /// The session stopped because of `e`.
+    pub fn stopped(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> SessionError {
+        SessionError::Stopped(e.into())
+    }
+}
+
 /// A controller with its robot and sensors, as the server drives it.
 pub trait Session: Send {
     /// `"simulation"` or `"live"`.
@@ -60,9 +81,13 @@ pub trait Session: Send {
     /// The controller's clock (s): head samples are stamped on it.
     fn now(&self) -> f64;
     /// Runs the session for the wall time elapsed since the last call (`dt`, s).
-    fn advance(&mut self, dt: f64) -> Result<(), String>;
+    fn advance(&mut self, dt: f64) -> Result<(), SessionError>;
     /// Applies an operator choice; returns the state after it.
-    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String>;
+    fn apply(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<Applied, SessionError>;
     /// Replaces the session's own head input with `head` (`None`: back to its own).
     fn set_head(&mut self, head: Option<HeadSample>);
     /// The latest diagnostics.
@@ -315,7 +340,7 @@ fn drive(mut session: Box<dyn Session>, hub: Arc<Hub>, rx: Receiver<Request>, st
             && let Err(e) = session.advance(dt)
         {
             tracing::error!("tandem serve: the session stopped: {e}");
-            error = Some(e);
+            error = Some(e.to_string());
         }
         if last_publish.is_none_or(|t| now - t >= publish_every) {
             last_publish = Some(now);
@@ -345,8 +370,9 @@ fn drive(mut session: Box<dyn Session>, hub: Arc<Hub>, rx: Receiver<Request>, st
 fn handle(session: &mut dyn Session, cal: &mut Calibrator, req: Request) {
     match req {
         Request::Command { mode, theta_d_deg, reply } => {
-            let r =
-                session.apply(mode, theta_d_deg).map_err(|e| Rejection::new(ErrorCode::Invalid, e));
+            let r = session
+                .apply(mode, theta_d_deg)
+                .map_err(|e| Rejection::new(ErrorCode::Invalid, e.to_string()));
             let _ = reply.send(r);
         }
         Request::CalibrationPoint { tip, reply } => {

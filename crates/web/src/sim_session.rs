@@ -9,12 +9,12 @@ use tandem_depth::{Camera, DepthImage};
 use tandem_model::RobotModel;
 use tandem_sim::geometry::Solid;
 use tandem_sim::world::BODY_PARTS;
-use tandem_sim::{RunOptions, Scenario, Simulation, World};
+use tandem_sim::{RunOptions, Scenario, SimError, Simulation, World};
 
 use crate::calibration::Calibration;
 use crate::protocol::Applied;
 use crate::runtime_session::{OperatorScript, RuntimeSession};
-use crate::session::{Session, View};
+use crate::session::{Session, SessionError, View};
 use crate::state::{WireSolid, depth_risk};
 
 /// The most depth points sent per snapshot (all cameras together).
@@ -40,9 +40,9 @@ pub struct SimSession {
 
 impl SimSession {
     /// A session of `scenario`.
-    pub fn new(scenario: &Scenario) -> Result<SimSession, String> {
+    pub fn new(scenario: &Scenario) -> Result<SimSession, SimError> {
         let options = RunOptions { live: true, ..RunOptions::default() };
-        let sim = Simulation::new(scenario, &options).map_err(|e| e.to_string())?;
+        let sim = Simulation::new(scenario, &options)?;
         Ok(SimSession {
             snapshot: SimSnapshot::of(&sim),
             model: sim.world().model.clone(),
@@ -57,10 +57,10 @@ impl SimSession {
     }
 
     /// Starts the scenario again, keeping the operator's mode, `θ_d` and head override.
-    fn restart(&mut self) -> Result<(), String> {
+    fn restart(&mut self) -> Result<(), SessionError> {
         let (mode, theta) = self.sim.chosen();
-        self.sim = Simulation::new(&self.scenario, &self.options).map_err(|e| e.to_string())?;
-        self.sim.choose(Some(mode), Some(theta)).map_err(|e| e.to_string())?;
+        self.sim = Simulation::new(&self.scenario, &self.options).map_err(SessionError::stopped)?;
+        self.sim.choose(Some(mode), Some(theta))?;
         // The old sample is stamped on the old clock: in the future now, so rejected until
         // the page's next pose.
         self.sim.set_head_override(self.head);
@@ -85,7 +85,7 @@ impl Session for SimSession {
         self.sim.time()
     }
 
-    fn advance(&mut self, dt: f64) -> Result<(), String> {
+    fn advance(&mut self, dt: f64) -> Result<(), SessionError> {
         let period = self.sim.controller().params().period;
         self.owed += dt.max(0.0);
         if self.owed > MAX_LAG_S {
@@ -93,7 +93,7 @@ impl Session for SimSession {
             self.owed = period;
         }
         while self.owed >= period {
-            if !self.sim.step().map_err(|e| e.to_string())? {
+            if !self.sim.step().map_err(SessionError::stopped)? {
                 self.restart()?;
             }
             self.owed -= period;
@@ -101,8 +101,12 @@ impl Session for SimSession {
         Ok(())
     }
 
-    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
-        let (mode, theta_d_deg) = self.sim.choose(mode, theta_d_deg).map_err(|e| e.to_string())?;
+    fn apply(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<Applied, SessionError> {
+        let (mode, theta_d_deg) = self.sim.choose(mode, theta_d_deg)?;
         Ok(Applied { mode, theta_d_deg })
     }
 
@@ -283,23 +287,20 @@ pub fn operator_origin(scenario: &Scenario) -> nalgebra::Vector3<f64> {
 /// A dry run: `scenario`'s robot, controller and scripted operator under the real-time
 /// runtime, with the simulated robot as the robot port and no obstacle sensing
 /// ([`tandem_control::Perception::Disabled`]: never near a person).
-pub fn dry_run(scenario: &Scenario) -> Result<RuntimeSession, String> {
-    let world = World::new(scenario).map_err(|e| e.to_string())?;
+pub fn dry_run(scenario: &Scenario) -> Result<RuntimeSession, SimError> {
+    let world = World::new(scenario)?;
     let model = world.model.clone();
     let params = scenario.controller.clone();
     let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
-    let robot =
-        tandem_sim::robot::SimRobot::new(&model, &q0, params.period).map_err(|e| e.to_string())?;
+    let robot = tandem_sim::robot::SimRobot::new(&model, &q0, params.period)?;
     let controller = tandem_control::Controller::new(
         model.clone(),
         params.clone(),
         tandem_control::Perception::Disabled,
-    )
-    .map_err(|e| e.to_string())?;
-    let port = tandem_sim::live::SimRobotPort::new(robot, controller.joint_limits(), params.period)
-        .map_err(|e| e.to_string())?;
-    let (runtime, io) = tandem_control::runtime::Runtime::start(controller, port, 0, (1, 1))
-        .map_err(|e| e.to_string())?;
+    )?;
+    let port =
+        tandem_sim::live::SimRobotPort::new(robot, controller.joint_limits(), params.period)?;
+    let (runtime, io) = tandem_control::runtime::Runtime::start(controller, port, 0, (1, 1))?;
     let calibration = Calibration::standing_at(operator_origin(scenario));
     let script = WorldScript { world, duration_s: scenario.duration_s, scene: Vec::new() };
     Ok(RuntimeSession::new(runtime, io, model, params, Some(Box::new(script)), calibration))

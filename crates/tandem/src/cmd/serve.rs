@@ -14,7 +14,7 @@ use tandem_model::RobotModel;
 use tandem_model::nalgebra::Vector3;
 use tandem_sim::{RunOptions, Scenario, Simulation};
 use tandem_web::protocol::Applied;
-use tandem_web::session::RobotLink;
+use tandem_web::session::{RobotLink, SessionError};
 use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, Tls, TlsSource, View};
 
 use crate::cycle_thread::CycleThread;
@@ -71,9 +71,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let session: Box<dyn tandem_web::Session> = if let Some(listen) = args.fri_listen {
         Box::new(FriSession::start(&scenario, listen, &args.cycle_thread)?)
     } else if args.runtime {
-        Box::new(tandem_web::sim_session::dry_run(&scenario).map_err(anyhow::Error::msg)?)
+        Box::new(tandem_web::sim_session::dry_run(&scenario)?)
     } else {
-        Box::new(tandem_web::sim_session::SimSession::new(&scenario).map_err(anyhow::Error::msg)?)
+        Box::new(tandem_web::sim_session::SimSession::new(&scenario)?)
     };
     let tls = args.tls.then(|| tls_source(&args)).map(|s| Tls::load(&s).map(|t| (s, t)));
     let tls = tls.transpose().context("setting up TLS")?;
@@ -202,7 +202,7 @@ impl Session for FriSession {
         self.ports.now()
     }
 
-    fn advance(&mut self, _dt: f64) -> Result<(), String> {
+    fn advance(&mut self, _dt: f64) -> Result<(), SessionError> {
         // The link's thread steps the simulation; this only reports its end.
         if self.link.as_ref().is_some_and(|l| l.is_finished()) {
             let result = self.link.take().map(LinkThread::stop);
@@ -216,14 +216,18 @@ impl Session for FriSession {
                     format!("the FRI link ended: {e}")
                 }));
         }
-        self.ended.clone().map_or(Ok(()), Err)
+        self.ended.clone().map_or(Ok(()), |e| Err(SessionError::stopped(e)))
     }
 
-    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
+    fn apply(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<Applied, SessionError> {
         let mut next = self.params.clone();
         if let Some(th) = theta_d_deg {
             next.theta_d_deg = th;
-            next.validate_for(&self.model).map_err(|e| e.to_string())?;
+            next.validate_for(&self.model)?;
         }
         // The whole menu state, so that a newer choice carries the older one's other half.
         self.choice = OperatorCommand {
