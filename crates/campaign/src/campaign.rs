@@ -12,6 +12,7 @@ use crate::attribution::{Cause, Event};
 use crate::generate::{Episode, episode};
 use crate::metrics::{Contacts, EpisodeRow, FaultOutcome, braking_time, fault_outcomes};
 use crate::profile::Profile;
+use crate::table::TableError;
 use crate::{CampaignError, report, table};
 
 /// The `campaign.json` format this build writes.
@@ -483,7 +484,7 @@ impl Campaign {
         put("campaign.json", text + "\n")?;
         let table_err = |name: &str| {
             let path = dir.join(name).display().to_string();
-            move |message: String| CampaignError::Table { path, message }
+            move |source: TableError| CampaignError::Table { path, source }
         };
         if let Some(first) = self.episodes.first() {
             put(
@@ -513,7 +514,7 @@ impl Campaign {
 /// A table, or its header alone when there are no rows (from an empty example row).
 fn table_or_header<T: Serialize + Default>(
     rows: &[T],
-    err: impl FnOnce(String) -> CampaignError,
+    err: impl FnOnce(TableError) -> CampaignError,
 ) -> Result<String, CampaignError> {
     match rows.first() {
         Some(first) => table::write(rows, first).map_err(err),
@@ -600,7 +601,7 @@ fn read_table<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, Cam
         return Ok(Vec::new());
     }
     table::read(&read_text(path)?)
-        .map_err(|message| CampaignError::Table { path: path.display().to_string(), message })
+        .map_err(|source| CampaignError::Table { path: path.display().to_string(), source })
 }
 
 /// Joins the outputs of shards of one campaign (same seed, profile and episode count, no
@@ -610,9 +611,8 @@ pub fn merge(out: &Path, dirs: &[&Path]) -> Result<Campaign, CampaignError> {
     let mut sources = Vec::new();
     for dir in dirs {
         let path = dir.join("campaign.json");
-        let meta: ShardJson = serde_json::from_str(&read_text(&path)?).map_err(|e| {
-            CampaignError::Table { path: path.display().to_string(), message: e.to_string() }
-        })?;
+        let meta: ShardJson = serde_json::from_str(&read_text(&path)?)
+            .map_err(|e| CampaignError::Json { path: path.display().to_string(), source: e })?;
         if meta.format != FORMAT {
             return Err(CampaignError::Merge(format!(
                 "{}: format {}",

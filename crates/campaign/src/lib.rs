@@ -48,13 +48,21 @@ pub enum CampaignError {
         /// The system's message.
         message: String,
     },
-    /// A table that does not parse.
-    #[error("{path}: {message}")]
+    /// A table that cannot be written or does not parse.
+    #[error("{path}: {source}")]
     Table {
         /// The file.
         path: String,
         /// What is wrong.
-        message: String,
+        source: table::TableError,
+    },
+    /// A campaign's JSON file that does not parse.
+    #[error("{path}: {source}")]
+    Json {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        source: serde_json::Error,
     },
 }
 

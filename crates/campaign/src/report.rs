@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use crate::attribution::Cause;
 use crate::campaign::{Campaign, MEASURES};
 
-use tandem_sim::output::plots::{SIZE, write_png};
+use tandem_sim::output::plots::{PlotError, SIZE, write_png};
 /// Bins of every histogram.
 const BINS: usize = 30;
 
@@ -26,11 +26,11 @@ struct Histogram {
 const COLORS: [RGBColor; 3] =
     [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44)];
 
-fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> Result<(), String>
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, h: &Histogram) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw(format!("{e:?}"));
     root.fill(&WHITE).map_err(e)?;
     let all = h.samples.iter().flat_map(|(_, v)| v.iter().copied());
     let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, u), v| (l.min(v), u.max(v)));
@@ -82,7 +82,7 @@ where
 }
 
 /// Writes the plots into `dir`; returns `(title, stem)` of each.
-pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, String> {
+pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, PlotError> {
     tandem_sim::output::plots::font()?;
     let near = |cause: Cause| -> Vec<f64> {
         c.events

@@ -31,27 +31,52 @@ impl<'de> Deserialize<'de> for Keys {
     }
 }
 
-fn cell(v: &Value) -> Result<String, String> {
+/// Why a table could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    /// A value that is not a number, a string, a boolean or null.
+    #[error("not a table cell: {0}")]
+    Cell(String),
+    /// A row that is not a struct.
+    #[error("a row must be a struct")]
+    NotARow,
+    /// The text has no header line.
+    #[error("empty table")]
+    Empty,
+    /// A line that does not parse.
+    #[error("line {line}: {message}")]
+    Line {
+        /// Its number (the header is line 1).
+        line: usize,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A row that serde cannot convert.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+fn cell(v: &Value) -> Result<String, TableError> {
     Ok(match v {
         Value::Null => String::new(),
         Value::Bool(b) => b.to_string(),
         Value::Number(n) => n.to_string(),
         Value::String(s) => format!("\"{}\"", s.replace('"', "\"\"")),
-        other => return Err(format!("not a table cell: {other}")),
+        other => return Err(TableError::Cell(other.to_string())),
     })
 }
 
 /// The table of `rows` (header line first).
-pub fn write<T: Serialize>(rows: &[T], header_of: &T) -> Result<String, String> {
-    let text = serde_json::to_string(header_of).map_err(|e| e.to_string())?;
-    let Keys(keys) = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+pub fn write<T: Serialize>(rows: &[T], header_of: &T) -> Result<String, TableError> {
+    let text = serde_json::to_string(header_of)?;
+    let Keys(keys) = serde_json::from_str(&text)?;
     let mut out = keys.join(",");
     out.push('\n');
     for row in rows {
-        let Value::Object(map) = serde_json::to_value(row).map_err(|e| e.to_string())? else {
-            return Err("a row must be a struct".into());
+        let Value::Object(map) = serde_json::to_value(row)? else {
+            return Err(TableError::NotARow);
         };
-        let cells: Result<Vec<String>, String> =
+        let cells: Result<Vec<String>, TableError> =
             keys.iter().map(|k| cell(map.get(k).unwrap_or(&Value::Null))).collect();
         out.push_str(&cells?.join(","));
         out.push('\n');
@@ -120,22 +145,23 @@ fn value(text: &str, quoted: bool) -> Value {
 }
 
 /// Reads a table written by [`write()`].
-pub fn read<T: DeserializeOwned>(text: &str) -> Result<Vec<T>, String> {
+pub fn read<T: DeserializeOwned>(text: &str) -> Result<Vec<T>, TableError> {
     let mut lines = text.lines();
-    let header: Vec<String> =
-        split(lines.next().ok_or("empty table")?)?.into_iter().map(|(t, _)| t).collect();
+    let at = |line: usize| move |message: String| TableError::Line { line, message };
+    let header: Vec<String> = split(lines.next().ok_or(TableError::Empty)?)
+        .map_err(at(1))?
+        .into_iter()
+        .map(|(t, _)| t)
+        .collect();
     let mut out = Vec::new();
     for (i, line) in lines.enumerate() {
-        let cells = split(line).map_err(|e| format!("line {}: {e}", i + 2))?;
+        let cells = split(line).map_err(at(i + 2))?;
         if cells.len() != header.len() {
-            return Err(format!("line {}: {} cells, {} columns", i + 2, cells.len(), header.len()));
+            return Err(at(i + 2)(format!("{} cells, {} columns", cells.len(), header.len())));
         }
         let map: Map<String, Value> =
             header.iter().cloned().zip(cells.iter().map(|(t, q)| value(t, *q))).collect();
-        out.push(
-            serde_json::from_value(Value::Object(map))
-                .map_err(|e| format!("line {}: {e}", i + 2))?,
-        );
+        out.push(serde_json::from_value(Value::Object(map)).map_err(|e| at(i + 2)(e.to_string()))?);
     }
     Ok(out)
 }

@@ -30,9 +30,31 @@ const FONT_PATHS: &[&str] = &[
     "C:\\Windows\\Fonts\\arial.ttf",
 ];
 
+/// Why the plots could not be drawn.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum PlotError {
+    /// No TrueType font for the plots' text.
+    #[error("no TrueType font found (set TANDEM_FONT; tried {tried})")]
+    NoFont {
+        /// The places looked at.
+        tried: String,
+    },
+    /// The plotting library failed to draw.
+    #[error("drawing: {0}")]
+    Draw(String),
+    /// A file could not be written.
+    #[error("{}: {message}", path.display())]
+    Write {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        message: String,
+    },
+}
+
 /// Loads and registers a font once (as `sans-serif`); the error says where it looked.
-pub fn font() -> Result<(), String> {
-    static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+pub fn font() -> Result<(), PlotError> {
+    static FONT: OnceLock<Result<(), PlotError>> = OnceLock::new();
     FONT.get_or_init(|| {
         let env = std::env::var("TANDEM_FONT").ok();
         for path in env.iter().map(String::as_str).chain(FONT_PATHS.iter().copied()) {
@@ -43,7 +65,7 @@ pub fn font() -> Result<(), String> {
                 }
             }
         }
-        Err(format!("no TrueType font found (set TANDEM_FONT; tried {})", FONT_PATHS.join(", ")))
+        Err(PlotError::NoFont { tried: FONT_PATHS.join(", ") })
     })
     .clone()
 }
@@ -91,11 +113,11 @@ fn range(series: &[Series], axis: usize) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-fn draw_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Chart) -> Result<(), String>
+fn draw_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Chart) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw(format!("{e:?}"));
     root.fill(&WHITE).map_err(e)?;
     let (mut x0, mut x1) = range(&c.series, 0);
     let (mut y0, mut y1) = range(&c.series, 1);
@@ -142,7 +164,7 @@ where
     root.present().map_err(e)
 }
 
-fn write_chart(dir: &Path, c: &Chart) -> Result<(), String> {
+fn write_chart(dir: &Path, c: &Chart) -> Result<(), PlotError> {
     let svg = dir.join(format!("{}.svg", c.stem));
     draw_chart(&SVGBackend::new(&svg, SIZE).into_drawing_area(), c)?;
     let mut buf = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
@@ -151,13 +173,17 @@ fn write_chart(dir: &Path, c: &Chart) -> Result<(), String> {
 }
 
 /// Writes an RGB image of [`SIZE`] as a PNG file.
-pub fn write_png(path: &Path, rgb: &[u8]) -> Result<(), String> {
-    let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn write_png(path: &Path, rgb: &[u8]) -> Result<(), PlotError> {
+    let write = |e: &dyn std::fmt::Display| PlotError::Write {
+        path: path.to_owned(),
+        message: e.to_string(),
+    };
+    let file = std::fs::File::create(path).map_err(|e| write(&e))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), SIZE.0, SIZE.1);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
-    let mut w = enc.write_header().map_err(|e| e.to_string())?;
-    w.write_image_data(rgb).map_err(|e| e.to_string())
+    let mut w = enc.write_header().map_err(|e| write(&e))?;
+    w.write_image_data(rgb).map_err(|e| write(&e))
 }
 
 fn decimated(record: &Record) -> impl Iterator<Item = (usize, &crate::record::Row)> {
@@ -178,11 +204,11 @@ fn draw_3d<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
     traces: &[(String, Vec<[f64; 3]>)],
-) -> Result<(), String>
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
-    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| format!("{e:?}");
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw(format!("{e:?}"));
     root.fill(&WHITE).map_err(e)?;
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -238,7 +264,7 @@ where
 }
 
 /// Writes every plot into `dir`; returns (title, file stem) pairs for the report.
-pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, String> {
+pub fn write(record: &Record, dir: &Path) -> Result<Vec<(String, String)>, PlotError> {
     font()?;
     let name = &record.scenario;
     let mut charts = vec![
