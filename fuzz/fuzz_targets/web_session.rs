@@ -17,7 +17,7 @@ use serde_json::{Value, json};
 use tandem_control::{ControllerParams, Diagnostics, HeadFilter, HeadRejection, HeadSample, Mode};
 use tandem_model::RobotModel;
 use tandem_web::protocol::Applied;
-use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, View};
+use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, SessionError, View};
 use tungstenite::Message;
 use tungstenite::stream::MaybeTlsStream;
 
@@ -40,16 +40,18 @@ impl Session for Stub {
     fn now(&self) -> f64 {
         self.t
     }
-    fn advance(&mut self, dt: f64) -> Result<(), String> {
+    fn advance(&mut self, dt: f64) -> Result<(), SessionError> {
         self.t += dt;
         Ok(())
     }
-    fn apply(&mut self, mode: Option<Mode>, theta_d_deg: Option<f64>) -> Result<Applied, String> {
+    fn apply(
+        &mut self,
+        mode: Option<Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<Applied, SessionError> {
         if let Some(th) = theta_d_deg {
             assert!(th.is_finite(), "θ_d {th} reached the session");
-            if !(0.0..=180.0).contains(&th) {
-                return Err(format!("θ_d {th} out of range"));
-            }
+            ControllerParams::check_theta_d(th)?;
             self.theta = th;
         }
         Ok(Applied { mode: mode.unwrap_or(Mode::Follow), theta_d_deg: self.theta })
