@@ -142,7 +142,11 @@ fn check(o: &Outcome, cycle_ms: u32, duration_s: f64) {
     assert_eq!(krc("max_monitor_motion_rad"), 0.0);
     // Every command on the wire within the bounds of the one before (the link's guard).
     assert_eq!(krc("command_bound_violations"), 0.0, "{}", o.krc);
-    assert!(krc("late_answers") as u64 <= miss_tolerance(steps), "{}", o.krc);
+    // Late answers within the tolerance of the KRC's cycles, plus one for each cycle the KRC
+    // simulator itself woke a whole cycle late: such a stall of the machine holds the link
+    // (same two cores) as long, and is the machine's, not the link's.
+    let allowed = miss_tolerance(krc("cycles")) + krc("wakes_a_cycle_late") as u64;
+    assert!(krc("late_answers") as u64 <= allowed, "{}", o.krc);
     // The controller followed the operator: the end-effector approached the target.
     let e = o.summary["position_error"]["max_unobstructed_m"].as_f64().unwrap();
     assert!(e.is_finite() && e < 0.5, "position error {e}");
