@@ -519,6 +519,12 @@ const WAIT_MS = 10, MAX_GAP_MS = 1000;
 const drawGap = (cost) => Math.min(Math.max(2 * cost, (cost * cost) / (2 * WAIT_MS)), MAX_GAP_MS);
 const HOLD_MS = 150, SLOW_MS = 8;
 let holdUntil = 0;
+// A pointer over the panel is about to press it: where drawing is slow, the view is drawn only
+// every PANEL_GAP_MS meanwhile, so that a press rarely lands in a drawing.
+const PANEL_GAP_MS = 3000;
+let overPanel = false;
+document.getElementById('panel')?.addEventListener('pointerenter', () => { overPanel = true; });
+document.getElementById('panel')?.addEventListener('pointerleave', () => { overPanel = false; });
 document.getElementById('panel')?.addEventListener('pointerdown', () => {
   if (view.costMs > SLOW_MS) holdUntil = performance.now() + HOLD_MS;
 }, true);
@@ -545,7 +551,8 @@ renderer.setAnimationLoop((time, frame) => {
     draw();
   } else {
     orbit.update();
-    if (dirty && now - lastRender >= view.gapMs && now >= holdUntil) {
+    const gap = overPanel && view.costMs > SLOW_MS ? Math.max(view.gapMs, PANEL_GAP_MS) : view.gapMs;
+    if (dirty && now - lastRender >= gap && now >= holdUntil) {
       draw();
       lastRender = now;
       prevDrew = true;
