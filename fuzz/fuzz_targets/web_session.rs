@@ -1,16 +1,19 @@
-//! The operator page's WebSocket protocol against the real server (loopback, one server per
-//! fuzzing process, a recording stub session behind it): each input is one connection fed a
-//! sequence of frames in order — raw text, binary, or JSON messages of the client types built
-//! from the input bytes — then a `ping` whose answer closes the exchange. No panic, no stall
-//! (every exchange ends with the ping's answer or a close); every server message is a JSON
-//! object of a known type, `state`/`ack`/`calibration_ack` only after `welcome`; the session
-//! only ever sees finite head positions and θ_d (the protocol's promise), and a rotation that
-//! is not finite only where the controller's head rules reject it as malformed.
+//! The operator page's connection against the real server (one per fuzzing process, a
+//! recording stub session behind it), in memory through `Server::serve_bytes`: the same path
+//! as a TCP connection, without a socket. Each input is one connection: raw request bytes
+//! (one input in eight), or a browser's upgrade request followed by frames in order — raw
+//! text, binary, raw wire bytes, or JSON messages of the client types built from the input
+//! bytes — then a `ping`. No panic; the answer is an HTTP/1.1 response (`101` to a browser's
+//! upgrade); every server message is a JSON object of a known type, `state`/`ack`/
+//! `calibration_ack` only after `welcome`; the final ping is answered unless the stream was
+//! broken on purpose or the server closed; the session only ever sees finite head positions
+//! and θ_d (the protocol's promise), and a rotation that is not finite only where the
+//! controller's head rules reject it as malformed.
 #![no_main]
 
-use std::net::SocketAddr;
+use std::io::{Cursor, Write};
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use libfuzzer_sys::fuzz_target;
 use serde_json::{Value, json};
@@ -18,8 +21,8 @@ use tandem_control::{ControllerParams, Diagnostics, HeadFilter, HeadRejection, H
 use tandem_model::RobotModel;
 use tandem_web::protocol::Applied;
 use tandem_web::{Calibration, Limits, Page, Server, ServerConfig, Session, SessionError, View};
-use tungstenite::Message;
-use tungstenite::stream::MaybeTlsStream;
+use tungstenite::protocol::{Role, WebSocketConfig};
+use tungstenite::{Message, WebSocket};
 
 struct Stub {
     model: RobotModel,
@@ -79,9 +82,9 @@ impl Session for Stub {
     }
 }
 
-fn server() -> SocketAddr {
-    static SERVER: OnceLock<SocketAddr> = OnceLock::new();
-    *SERVER.get_or_init(|| {
+fn server() -> &'static Server {
+    static SERVER: OnceLock<Server> = OnceLock::new();
+    SERVER.get_or_init(|| {
         let stub = Stub { model: RobotModel::builtin("lwr4").unwrap(), t: 0.0, theta: 30.0 };
         let config = ServerConfig {
             bind: "127.0.0.1:0".parse().unwrap(),
@@ -93,10 +96,7 @@ fn server() -> SocketAddr {
         while !server.hub().ready() {
             std::thread::sleep(Duration::from_millis(5));
         }
-        let addr = server.local_addr();
-        // The server lives as long as the fuzzing process.
-        std::mem::forget(server);
-        addr
+        server
     })
 }
 
@@ -135,48 +135,71 @@ fn message(sel: u8, b: &[u8]) -> String {
 const SENTINEL: u64 = 4_242_424_242;
 const KNOWN: [&str; 6] = ["welcome", "ack", "error", "pong", "calibration_ack", "state"];
 
-fuzz_target!(|data: &[u8]| {
-    let addr = server();
-    let Ok((mut ws, _)) = tungstenite::connect(format!("ws://{addr}/ws")) else {
-        // All connection slots briefly taken by closing connections: not this input's fault.
-        return;
-    };
-    if let MaybeTlsStream::Plain(s) = ws.get_ref() {
-        s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-    }
+/// A browser's upgrade request for `/ws`.
+const UPGRADE: &[u8] = b"GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+
+/// The fuzzer's own client sockets read little: a small read buffer (the default allocates and
+/// clears 128 KiB per socket, a seventh of the time per input).
+fn small() -> Option<WebSocketConfig> {
+    Some(WebSocketConfig::default().read_buffer_size(4096))
+}
+
+/// The client's side of the wire: the upgrade request, then each frame as a browser masks it
+/// (or raw bytes), then the final `ping`. Whether raw bytes were put on the wire.
+fn client_bytes(data: &[u8]) -> (Vec<u8>, bool) {
+    let mut ws = WebSocket::from_raw_socket(Cursor::new(UPGRADE.to_vec()), Role::Client, small());
+    ws.get_mut().set_position(UPGRADE.len() as u64);
+    let mut raw = false;
     let mut rest = data;
     while let Some((&kind, r)) = rest.split_first() {
         let len = usize::from(*r.first().unwrap_or(&0)).min(r.len().saturating_sub(1));
         let body = r.get(1..1 + len).unwrap_or(&[]);
         rest = r.get(1 + len..).unwrap_or(&[]);
-        let frame = match kind % 4 {
+        let frame = match kind % 8 {
             0 => Message::text(String::from_utf8_lossy(body).into_owned()),
             1 => Message::binary(body.to_vec()),
-            _ => Message::text(message(kind / 4, body)),
+            2 => {
+                raw = true;
+                ws.get_mut().write_all(body).unwrap();
+                continue;
+            }
+            _ => Message::text(message(kind / 8, body)),
         };
-        if ws.send(frame).is_err() {
-            return; // the server closed (e.g. an unsupported version)
-        }
+        ws.send(frame).unwrap();
     }
     let ping = json!({"type": "ping", "id": SENTINEL}).to_string();
-    if ws.send(Message::text(ping)).is_err() {
+    ws.send(Message::text(ping)).unwrap();
+    (ws.into_inner().into_inner(), raw)
+}
+
+fuzz_target!(|data: &[u8]| {
+    let server = server();
+    let Some((&how, data)) = data.split_first() else { return };
+    // One input in eight is the whole request as raw bytes (the HTTP head parser, the static
+    // files, the upgrade); the others a well-formed upgrade and a stream of frames.
+    let (request, raw) = if how % 8 == 0 { (data.to_vec(), true) } else { client_bytes(data) };
+    let answer = server.serve_bytes(&request);
+    let head_end = answer.windows(4).position(|w| w == b"\r\n\r\n").expect("an HTTP head");
+    let head = std::str::from_utf8(&answer[..head_end]).expect("an ASCII head");
+    let status = head.strip_prefix("HTTP/1.1 ").expect("an HTTP/1.1 status line");
+    if !status.starts_with("101 ") {
+        assert!(raw, "a browser's upgrade refused: {head}");
         return;
     }
-    let t0 = Instant::now();
-    let mut welcomed = false;
+    let mut ws = WebSocket::from_raw_socket(
+        Cursor::new(answer[head_end + 4..].to_vec()),
+        Role::Client,
+        small(),
+    );
+    let (mut welcomed, mut answered, mut closed) = (false, false, false);
     loop {
         let msg = match ws.read() {
             Ok(Message::Text(t)) => t,
-            Ok(Message::Close(_)) => break,
-            Ok(_) => continue,
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                panic!("no answer to the final ping within 5 s");
+            Ok(Message::Close(_)) => {
+                closed = true;
+                break;
             }
+            Ok(_) => continue,
             Err(_) => break,
         };
         let v: Value = serde_json::from_str(msg.as_str()).expect("server messages are JSON");
@@ -185,14 +208,15 @@ fuzz_target!(|data: &[u8]| {
         match ty {
             "welcome" => welcomed = true,
             "state" | "ack" | "calibration_ack" => assert!(welcomed, "{ty} before welcome: {v}"),
-            "error" => assert!(v["code"].is_string(), "{v}"),
+            "error" => {
+                let code = v["code"].as_str().expect("an error code");
+                closed |= code == "unsupported_version";
+            }
             _ => {}
         }
-        if v["id"].as_u64() == Some(SENTINEL) {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(5), "no answer to the final ping");
+        answered |= v["id"].as_u64() == Some(SENTINEL);
     }
-    let _ = ws.close(None);
-    while ws.read().is_ok() {}
+    // Every message is handled in order: unless the stream was broken on purpose or the server
+    // closed, the final ping has its answer (a pong, or an error naming it).
+    assert!(answered || raw || closed, "the final ping was not answered");
 });

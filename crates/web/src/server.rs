@@ -55,6 +55,7 @@ pub struct Server {
     token: Option<String>,
     https: bool,
     driver: Driver,
+    shared: Arc<Shared>,
     accept: Option<JoinHandle<()>>,
 }
 
@@ -92,11 +93,28 @@ impl Server {
             next_id: AtomicU64::new(1),
         });
         listener.set_nonblocking(true)?;
+        let accepting = shared.clone();
         let accept = std::thread::Builder::new()
             .name("tandem-web-accept".into())
-            .spawn(move || accept_loop(listener, shared))?;
+            .spawn(move || accept_loop(listener, accepting))?;
         let https = config.tls.is_some();
-        Ok(Server { addr, token, https, driver, accept: Some(accept) })
+        Ok(Server { addr, token, https, driver, shared, accept: Some(accept) })
+    }
+
+    /// Serves one connection whose client sent exactly `request` and then closed its side,
+    /// in the calling thread and without a socket, and returns every byte the server wrote:
+    /// the request head, the WebSocket upgrade and the protocol take the same path as on a
+    /// TCP connection (TLS aside). For the fuzz target (docs/validation.md) and tests.
+    pub fn serve_bytes(&self, request: &[u8]) -> Vec<u8> {
+        let mut stream =
+            Stream::Memory { input: std::io::Cursor::new(request.to_vec()), output: Vec::new() };
+        let id = self.shared.next_id.fetch_add(1, Ordering::Relaxed);
+        let peer = SocketAddr::from(([127, 0, 0, 1], 0));
+        serve(&mut stream, peer, id, &self.shared);
+        match stream {
+            Stream::Memory { output, .. } => output,
+            Stream::Plain(_) | Stream::Tls(_) => unreachable!("a memory stream stays one"),
+        }
     }
 
     /// The address listened on.
@@ -173,18 +191,32 @@ const MAX_QUEUED_BYTES: usize = 4 << 20;
 /// The longest HTTP request head read.
 const MAX_HEAD: usize = 8192;
 
-/// An accepted connection: plain TCP, or TLS over it.
+/// A connection: plain TCP, TLS over it, or bytes in memory ([`Server::serve_bytes`]).
 enum Stream {
     Plain(TcpStream),
     Tls(Box<rustls::StreamOwned<rustls::ServerConnection, TcpStream>>),
+    /// What the client sent (read to its end, then end of stream), and what the server wrote.
+    Memory {
+        input: std::io::Cursor<Vec<u8>>,
+        output: Vec<u8>,
+    },
 }
 
 impl Stream {
-    fn tcp(&self) -> &TcpStream {
-        match self {
+    /// Sets the socket's read and write timeouts (`None`: keep); nothing blocks in memory.
+    fn set_timeouts(&self, read: Option<Duration>, write: Option<Duration>) -> std::io::Result<()> {
+        let tcp = match self {
             Stream::Plain(s) => s,
             Stream::Tls(s) => &s.sock,
+            Stream::Memory { .. } => return Ok(()),
+        };
+        if read.is_some() {
+            tcp.set_read_timeout(read)?;
         }
+        if write.is_some() {
+            tcp.set_write_timeout(write)?;
+        }
+        Ok(())
     }
 
     /// Ends the connection: under TLS, the `close_notify` alert first.
@@ -201,6 +233,7 @@ impl Read for Stream {
         match self {
             Stream::Plain(s) => s.read(buf),
             Stream::Tls(s) => s.read(buf),
+            Stream::Memory { input, .. } => input.read(buf),
         }
     }
 }
@@ -210,6 +243,7 @@ impl Write for Stream {
         match self {
             Stream::Plain(s) => s.write(buf),
             Stream::Tls(s) => s.write(buf),
+            Stream::Memory { output, .. } => output.write(buf),
         }
     }
 
@@ -217,6 +251,7 @@ impl Write for Stream {
         match self {
             Stream::Plain(s) => s.flush(),
             Stream::Tls(s) => s.flush(),
+            Stream::Memory { .. } => Ok(()),
         }
     }
 }
@@ -235,7 +270,7 @@ impl Request {
 
 /// Reads the request head; returns it with any bytes read past it.
 fn read_head(stream: &mut Stream) -> Result<(Request, Vec<u8>), String> {
-    stream.tcp().set_read_timeout(Some(Duration::from_secs(5))).map_err(|e| e.to_string())?;
+    stream.set_timeouts(Some(Duration::from_secs(5)), None).map_err(|e| e.to_string())?;
     let mut buf = Vec::with_capacity(1024);
     let mut chunk = [0u8; 1024];
     let end = loop {
@@ -395,9 +430,7 @@ fn websocket(
         // A page that stops reading is dropped once a few snapshots are queued for it.
         .max_write_buffer_size(MAX_QUEUED_BYTES);
     let poll = Duration::from_millis(10);
-    if stream.tcp().set_read_timeout(Some(poll)).is_err()
-        || stream.tcp().set_write_timeout(Some(Duration::from_secs(2))).is_err()
-    {
+    if stream.set_timeouts(Some(poll), Some(Duration::from_secs(2))).is_err() {
         return;
     }
     let ws = WebSocket::from_partially_read(stream, rest, Role::Server, Some(config));

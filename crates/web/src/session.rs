@@ -6,7 +6,7 @@
 //! clock and, at the state rate, publishes one snapshot that every page receives unchanged.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -306,9 +306,6 @@ fn drive(mut session: Box<dyn Session>, hub: Arc<Hub>, rx: Receiver<Request>, st
     let publish_every = Duration::from_secs_f64(1.0 / state_hz.clamp(1.0, 120.0));
     let mut error: Option<String> = None;
     while !hub.stopping() {
-        while let Ok(req) = rx.try_recv() {
-            handle(&mut *session, &mut cal, req);
-        }
         {
             let slot = lock(&hub.head);
             if slot.seq != head_seq {
@@ -363,7 +360,20 @@ fn drive(mut session: Box<dyn Session>, hub: Arc<Hub>, rx: Receiver<Request>, st
             drop(st);
             hub.ready.store(true, Ordering::Release);
         }
-        std::thread::sleep(TICK.saturating_sub(now.elapsed()));
+        // Until the next tick, answer requests as they arrive (a page's command is applied
+        // within microseconds, not at the tick).
+        let next = now + TICK;
+        loop {
+            let left = next.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left) {
+                Ok(req) => handle(&mut *session, &mut cal, req),
+                Err(RecvTimeoutError::Timeout) => break,
+                Err(RecvTimeoutError::Disconnected) => {
+                    std::thread::sleep(left);
+                    break;
+                }
+            }
+        }
     }
 }
 

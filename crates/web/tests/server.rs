@@ -309,6 +309,65 @@ fn commands_are_acknowledged_with_the_applied_state_seen_by_every_page() {
     assert_eq!(rest["mode"], "stop");
 }
 
+/// The server's answer to `request` in memory (`Server::serve_bytes`), read as a client reads
+/// it: the status line and the WebSocket messages after a `101`.
+fn in_memory(server: &Server, request: &[u8]) -> (String, Vec<Value>) {
+    let answer = server.serve_bytes(request);
+    let end = answer.windows(4).position(|w| w == b"\r\n\r\n").expect("an HTTP head");
+    let head = String::from_utf8(answer[..end].to_vec()).unwrap();
+    let status = head.lines().next().unwrap().to_string();
+    let mut ws = WebSocket::from_raw_socket(
+        std::io::Cursor::new(answer[end + 4..].to_vec()),
+        tungstenite::protocol::Role::Client,
+        None,
+    );
+    let mut messages = Vec::new();
+    while let Ok(m) = ws.read() {
+        if let Message::Text(t) = m {
+            messages.push(serde_json::from_str(t.as_str()).unwrap());
+        }
+    }
+    (status, messages)
+}
+
+#[test]
+fn a_connection_in_memory_takes_the_tcp_path() {
+    let server = start("127.0.0.1:0");
+    let (status, _) = in_memory(&server, b"GET /nowhere HTTP/1.1\r\n\r\n");
+    assert_eq!(status, "HTTP/1.1 404 Not Found");
+    let (status, _) = in_memory(&server, b"POST / HTTP/1.1\r\n\r\n");
+    assert_eq!(status, "HTTP/1.1 405 Method Not Allowed");
+    // A browser's upgrade, then masked frames: hello, a command, a message before nothing
+    // else is wrong, a ping.
+    let mut client = WebSocket::from_raw_socket(
+        std::io::Cursor::new(Vec::new()),
+        tungstenite::protocol::Role::Client,
+        None,
+    );
+    let upgrade = "GET /ws HTTP/1.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+    client.get_mut().write_all(upgrade.as_bytes()).unwrap();
+    for v in [
+        json!({"type": "hello", "version": 1}),
+        json!({"type": "command", "id": 21, "theta_d_deg": 40}),
+        json!({"type": "command", "id": 22, "theta_d_deg": 400}),
+        json!({"type": "ping", "id": 23}),
+    ] {
+        client.send(Message::text(v.to_string())).unwrap();
+    }
+    let request = client.into_inner().into_inner();
+    let (status, messages) = in_memory(&server, &request);
+    assert_eq!(status, "HTTP/1.1 101 Switching Protocols");
+    let answers: Vec<&Value> = messages.iter().filter(|m| m["type"] != "state").collect();
+    assert_eq!(answers[0]["type"], "welcome", "{messages:?}");
+    assert_eq!(
+        answers[1],
+        &json!({"type": "ack", "id": 21, "applied": {"mode": "follow", "theta_d_deg": 40.0}})
+    );
+    assert_eq!((&answers[2]["id"], &answers[2]["code"]), (&json!(22), &json!("invalid")));
+    assert_eq!(answers[3], &json!({"type": "pong", "id": 23}));
+    assert_eq!(answers.len(), 4, "{answers:?}");
+}
+
 #[test]
 fn each_connection_is_rate_limited() {
     let server = start("127.0.0.1:0");
