@@ -239,6 +239,8 @@ fn an_unreachable_target_is_approached_without_oscillation() {
     // The error settles (no oscillation): over the last 5 s it changes by < 1 mm and the arm
     // is at rest.
     assert!(errors[3999] > 0.5, "the target was reachable after all");
+    // It approaches (an arm that never moved would also settle at rest).
+    assert!(errors[3999] < errors[0] - 1.0, "from {} m to {} m", errors[0], errors[3999]);
     let tail = &errors[3000..];
     let (lo, hi) = tail.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
     assert!(hi - lo < 1e-3, "error varies {lo}..{hi}");
@@ -246,9 +248,33 @@ fn an_unreachable_target_is_approached_without_oscillation() {
     assert_eq!(lp.violations, [0, 0, 0]);
 }
 
+/// Open finding (docs/controller.md, "Singularities"): the arm of the test above comes to rest
+/// stretched straight (tool 1 m from the shoulder, A3 and A5 at 0, E1 at its −170° limit) but
+/// not toward the target: error 2.497 m where 2.346 m is reachable (2026-12-22).
+#[test]
+#[ignore = "open finding: an unreachable target leaves the arm straight but 0.15 m short of the closest reach"]
+fn an_unreachable_target_is_approached_as_close_as_the_arm_reaches() {
+    let params = ControllerParams { sphere_radius: 5.0, ..ControllerParams::default() };
+    let mut lp = Loop::new(lwr4(), params, Perception::Disabled, &Q0);
+    let far =
+        head(0.0, Vector3::new(2.5, 1.5, 2.5), looking_along(&Vector3::new(-1.0, -0.6, -0.9)));
+    for _ in 0..4000 {
+        let mut h = far;
+        h.t = lp.t;
+        lp.cycle(Some(&h), None);
+    }
+    // The closest: the tool 1 m from the shoulder (the LWR4's fixed joint-2 origin),
+    // stretched toward the target.
+    let d = lp.ctl.diagnostics();
+    let closest = (d.target - Vector3::new(0.0, 0.0, 0.3105)).norm() - 1.0;
+    let error = d.position_error.norm();
+    assert!(error < closest + 0.01, "error {error:.4} m, closest {closest:.4} m, q {:?}", lp.q);
+}
+
 #[test]
 fn mode_and_parameter_changes_take_effect_next_cycle_within_bounds() {
     let mut lp = Loop::new(lwr4(), ControllerParams::default(), Perception::Disabled, &Q0);
+    let (mut frozen, mut fastest) = (None, 0.0f64);
     for k in 0..2400 {
         let h = operator_head(lp.t);
         match k {
@@ -257,7 +283,7 @@ fn mode_and_parameter_changes_take_effect_next_cycle_within_bounds() {
             1300 => lp.ctl.set_mode(Mode::Stop, lp.t),
             1700 => {
                 let mut p = lp.ctl.params().clone();
-                p.v_max = 0.2;
+                p.v_max = 0.05;
                 p.d = 0.25;
                 lp.ctl.set_params(p).unwrap();
                 lp.ctl.set_mode(Mode::Follow, lp.t);
@@ -272,10 +298,22 @@ fn mode_and_parameter_changes_take_effect_next_cycle_within_bounds() {
         if k == 901 {
             assert!((d.theta_d - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         }
+        // Stop freezes the target where it was.
+        if k == 1301 {
+            assert_eq!(d.mode, Mode::Stop);
+            frozen = Some(d.target);
+        }
+        if (1302..1700).contains(&k) {
+            assert_eq!(Some(d.target), frozen, "cycle {k}");
+        }
+        // The new speed limit holds from the next cycle, and binds (the error after the stop
+        // asks for more).
         if k > 1701 {
-            assert!(d.speed <= 0.2 + 1e-12);
+            assert!(d.speed <= 0.05 + 1e-12, "cycle {k}: {} m/s", d.speed);
+            fastest = fastest.max(d.speed);
         }
     }
+    assert!(fastest > 0.05 - 1e-9, "the limit never bound: at most {fastest} m/s");
     assert!(lp.ctl.set_theta_d(200.0).is_err());
     let mut bad = lp.ctl.params().clone();
     bad.k_v = f64::NAN;

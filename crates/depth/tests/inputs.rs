@@ -182,6 +182,37 @@ proptest! {
     }
 }
 
+/// The TUM convention itself, against PNG samples written by the `png` crate: 16-bit
+/// greyscale, big-endian (the PNG byte order), 5000 units per metre, 0 = no reading. (The
+/// round trip above would also pass with another scale or byte order used both ways.)
+#[test]
+fn tum_png_samples_are_big_endian_fifths_of_a_millimetre() {
+    let samples = [0x13, 0x88, 0x4E, 0x20, 0x00, 0x00]; // 5000, 20000, 0
+    let mut file = Vec::new();
+    let mut enc = png::Encoder::new(&mut file, 3, 1);
+    enc.set_color(png::ColorType::Grayscale);
+    enc.set_depth(png::BitDepth::Sixteen);
+    let mut writer = enc.write_header().unwrap();
+    writer.write_image_data(&samples).unwrap();
+    writer.finish().unwrap();
+    let r = DepthRange::KINECT_V1;
+    let mut img = DepthImage::new(3, 1).unwrap();
+    img.decode_tum_png(&file, &r).unwrap();
+    assert_eq!((img.get(0, 0), img.get(1, 0), img.get(2, 0)), (Some(1.0), Some(4.0), None));
+    // And the encoder writes those samples.
+    let encoded = img.encode_tum_png().unwrap();
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(&encoded[..]));
+    decoder.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = decoder.read_info().unwrap();
+    let mut raw = vec![0u8; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut raw).unwrap();
+    assert_eq!(
+        (frame.bit_depth, frame.color_type),
+        (png::BitDepth::Sixteen, png::ColorType::Grayscale)
+    );
+    assert_eq!(&raw[..6], &samples);
+}
+
 #[test]
 fn bad_frames_are_rejected_and_leave_the_image_unchanged() {
     let (w, h) = (8u32, 4u32);

@@ -187,6 +187,9 @@ fn a_hand_five_cm_from_the_forearm_is_still_seen() {
         "hand at 5 cm: {tested} cases, at least {:.0}% of its visible pixels kept",
         kept * 100.0
     );
+    // The self-removal takes nothing of the hand (100 % kept on 2026-12-22): a mask wider
+    // than the padding would eat its near side while leaving the nearest pixel.
+    assert!(kept >= 0.9, "only {:.0}% of the hand's pixels kept", kept * 100.0);
 }
 
 #[test]

@@ -456,13 +456,18 @@ fn after_a_timeout_in_cmd_the_link_brakes_from_its_last_command_instead_of_stopp
     r.src.answers.push(None);
     let a = r.feed(&msr(seq, InterfaceState::Command, sent)).unwrap();
     assert_eq!(r.src.seen.last().unwrap().phase, LinkPhase::Resync);
-    assert!(r.src.seen.last().unwrap().last_braked || r.link.stats().resyncs >= 2);
     for j in 0..JOINTS {
         let s = f64::from(a.jnt_pos[j]) - moving[j];
         // Still moving on (braking by at most a_max·T²), not held at the last command.
         assert!(s > 0.0, "joint {j}: a velocity step to rest");
         assert!((s - step[j]).abs() <= accel_step(j) + 1e-6, "joint {j}: {s} vs {}", step[j]);
     }
+    // The next measurement tells the source that the link braked, and from where.
+    r.src.answers.push(None);
+    r.feed(&msr(seq + 1, InterfaceState::Command, a.jnt_pos)).unwrap();
+    let next = r.src.seen.last().unwrap();
+    assert!(next.last_braked, "the source was not told that the link braked");
+    assert_eq!(next.q_sent, a.jnt_pos.map(f64::from));
     // With the KRC elsewhere (it moved the set-point itself), the link re-starts at its mirror.
     let mut r2 = Rig::new();
     let mut seq2 = enter_command(&mut r2, q);

@@ -95,6 +95,107 @@ fn iiwa14_and_panda_match_their_published_geometry() {
     assert!((panda.joints[1].limits.jerk - 3750.0).abs() < 1e-12);
 }
 
+/// The published DH parameters of a built-in arm, the flange frame's pose as the product of
+/// their transforms: standard `Rz(q) Tz(d) Tx(a) Rx(α)` (LWR4, iiwa), or Franka's modified
+/// `Rx(α) Tx(a) Rz(q) Tz(d)` (Panda) and the flange's `Tz(d_F)`. Written from the tables, not
+/// from the URDF (docs/equations.md, "Robot: KUKA LWR4"; docs/robot-description.md).
+struct Dh {
+    name: &'static str,
+    flange: &'static str,
+    modified: bool,
+    a: [f64; 7],
+    d: [f64; 7],
+    alpha: [f64; 7],
+    d_flange: f64,
+}
+
+const H: f64 = std::f64::consts::FRAC_PI_2;
+
+const PUBLISHED: [Dh; 3] = [
+    Dh {
+        name: "lwr4",
+        flange: "lwr4_flange",
+        modified: false,
+        a: [0.0; 7],
+        d: [0.3105, 0.0, 0.40, 0.0, 0.39, 0.0, 0.078],
+        alpha: [H, -H, -H, H, H, -H, 0.0],
+        d_flange: 0.0,
+    },
+    Dh {
+        name: "iiwa14",
+        flange: "iiwa14_flange",
+        modified: false,
+        a: [0.0; 7],
+        d: [0.36, 0.0, 0.42, 0.0, 0.40, 0.0, 0.126],
+        alpha: [-H, H, H, -H, -H, H, 0.0],
+        d_flange: 0.0,
+    },
+    Dh {
+        name: "panda",
+        flange: "panda_flange",
+        modified: true,
+        a: [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088],
+        d: [0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0],
+        alpha: [0.0, -H, H, H, -H, H, H],
+        d_flange: 0.107,
+    },
+];
+
+impl Dh {
+    fn flange_pose(&self, q: &[f64]) -> nalgebra::Isometry3<f64> {
+        use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+        let rz = |t: f64| {
+            Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, t),
+            )
+        };
+        let rx = |t: f64| {
+            Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_euler_angles(t, 0.0, 0.0),
+            )
+        };
+        let tz = |d: f64| Isometry3::translation(0.0, 0.0, d);
+        let tx = |a: f64| Isometry3::translation(a, 0.0, 0.0);
+        let mut t = Isometry3::identity();
+        for i in 0..7 {
+            t *= if self.modified {
+                rx(self.alpha[i]) * tx(self.a[i]) * rz(q[i]) * tz(self.d[i])
+            } else {
+                rz(q[i]) * tz(self.d[i]) * tx(self.a[i]) * rx(self.alpha[i])
+            };
+        }
+        t * tz(self.d_flange)
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// At any configuration within the limits, the loaded description's flange is where the
+    /// published DH table puts it, in position and orientation (a joint axis of the wrong sign
+    /// or a wrong α only shows away from q = 0).
+    #[test]
+    fn the_built_in_arms_follow_their_published_dh_tables(
+        u in proptest::collection::vec(0.0..1.0f64, 7),
+    ) {
+        for dh in &PUBLISHED {
+            let m = RobotModel::builtin(dh.name).unwrap();
+            let q: Vec<f64> = m.joints.iter().zip(&u).map(|(j, u)| {
+                j.limits.lower + u * (j.limits.upper - j.limits.lower)
+            }).collect();
+            let mut d = KinematicsData::new(&m);
+            forward_kinematics(&m, &mut d, &q, &[0.0; 7]).unwrap();
+            let mut f = tandem_model::FrameKinematics::default();
+            d.frame(&m, m.frame_id(dh.flange).unwrap(), &Vector3::zeros(), &mut f);
+            let want = dh.flange_pose(&q);
+            let dp = (f.point.p_world - want.translation.vector).norm();
+            let dr = (f.rotation - want.rotation.to_rotation_matrix().into_inner()).norm();
+            proptest::prop_assert!(dp < 1e-12 && dr < 1e-12, "{}: q {q:?}: position off by {dp}, rotation by {dr}", dh.name);
+        }
+    }
+}
+
 const GOOD: &str = r#"<robot name="two">
   <link name="base"/><link name="a"/><link name="b"/>
   <joint name="j1" type="revolute"><parent link="base"/><child link="a"/>

@@ -222,4 +222,11 @@ fn random_problems_match_lp_and_stay_in_box() {
     if let Err(e) = result {
         panic!("{e}");
     }
+    // The comparisons ran: the LP decided nearly every case, the scaled branch was reached,
+    // and the minimum-norm QP was compared on most of them (a reference that silently fails
+    // would leave the checks above empty).
+    assert_eq!(stats.cases, u64::from(n), "{stats:#?}");
+    assert!(stats.lp_undecided * 100 <= stats.cases, "{stats:#?}");
+    assert!(stats.scaled * 10 >= stats.lp_compared, "{stats:#?}");
+    assert!(stats.qp_compared * 10 >= stats.lp_compared * 8, "{stats:#?}");
 }
