@@ -59,7 +59,18 @@ fn bang_bang_inside_box_never_leaves_limits() {
                 1 => b.upper,
                 _ => rng.range(b.lower, b.upper),
             };
+            let before = qd;
             (q, qd) = step(q, qd, a);
+            // In a regular box the next velocity keeps the collision bounds too; braking
+            // toward them brings it nearer.
+            let outside = |v: f64| (extra.0 - v).max(v - extra.1).max(0.0);
+            match b.status {
+                BoxStatus::Ok => assert!(outside(qd) <= 1e-9, "{qd} outside {extra:?}: {b:?}"),
+                BoxStatus::Braking => {
+                    assert!(outside(qd) < outside(before) || outside(qd) == 0.0, "{b:?}");
+                }
+                _ => {}
+            }
             worst_q = worst_q.max(q - l.q_max).max(l.q_min - q);
             worst_v = worst_v.max(qd.abs() - l.v_max);
         }
@@ -84,6 +95,40 @@ fn full_speed_near_limit_brakes() {
         (q, qd) = step(q, qd, b.upper);
         assert!(q <= l.q_max + 1e-9, "crossed: q = {q}");
     }
+}
+
+/// Where the viability bound binds inside the reachable window, the box's upper edge is it:
+/// the largest next velocity `v` from which braking at `A` still stops at `q_max`, found here
+/// by bisection on that definition (`q + T(q̇ + v)/2 + v²/(2A) ≤ q_max`), not from the
+/// module's closed form. (The tests above only check the box's sign and safety: a more
+/// conservative formula would pass them.)
+#[test]
+fn the_upper_edge_is_the_last_velocity_that_can_still_stop() {
+    let l = lim();
+    let stops =
+        |q: f64, qd: f64, v: f64| q + T * (qd + v) / 2.0 + v * v / (2.0 * l.a_max) <= l.q_max;
+    let mut rng = Rng(3);
+    let mut checked = 0;
+    for _ in 0..1000 {
+        let qd = rng.range(-1.5, 1.5);
+        // A state from which the next velocity qd + f·AT is the last viable one, f in (−1, 1).
+        let v = qd + rng.range(-0.9, 0.9) * l.a_max * T;
+        if v.abs() >= l.v_max || v <= 0.0 {
+            continue;
+        }
+        let q = l.q_max - T * (qd + v) / 2.0 - v * v / (2.0 * l.a_max);
+        let (mut lo, mut hi) = (-l.v_max, l.v_max);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if stops(q, qd, mid) { lo = mid } else { hi = mid }
+        }
+        let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
+        assert_eq!(b.status, BoxStatus::Ok, "q {q} qd {qd}: {b:?}");
+        let want = (lo - qd) / T;
+        assert!((b.upper - want).abs() < 1e-6, "q {q} qd {qd}: upper {} vs {want}", b.upper);
+        checked += 1;
+    }
+    assert!(checked > 300, "{checked}");
 }
 
 /// States outside the limits, or too fast to stop: the box is a single braking command toward
