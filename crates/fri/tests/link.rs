@@ -213,37 +213,44 @@ fn a_missed_or_non_finite_cycle_brakes_from_the_last_command_and_never_extrapola
     let mut r = Rig::new();
     let q = [0.2f32; JOINTS];
     let seq = enter_command(&mut r, q);
+    // 20 cycles speeding up at 0.9·a_max (a step of 18·a_max·T² at the end), so that braking
+    // at a_max (17, 16, … a_max·T²) differs from stopping dead and from holding on.
+    const RAMP: usize = 20;
     let c = |k: f64| -> [f64; JOINTS] {
-        std::array::from_fn(|j| f64::from(q[j]) + 0.5 * accel_step(j) * k * (k + 1.0) / 2.0)
+        std::array::from_fn(|j| f64::from(q[j]) + 0.9 * accel_step(j) * k * (k + 1.0) / 2.0)
     };
-    let (c1, c2) = (c(1.0), c(2.0));
-    let mut nan = c2;
+    let ramp: Vec<[f64; JOINTS]> = (1..=RAMP).map(|k| c(k as f64)).collect();
+    let last = ramp[RAMP - 1];
+    let mut nan = last;
     nan[3] = f64::NAN;
-    let mut inf = c2;
+    let mut inf = last;
     inf[0] = f64::INFINITY;
-    r.src.answers.extend([Some(c1), Some(c2), None, None, Some(nan), Some(inf)]);
+    r.src.answers.extend(ramp.iter().map(|c| Some(*c)));
+    r.src.answers.extend([None, None, Some(nan), Some(inf)]);
     let mut sent = Vec::new();
-    for i in 0..6 {
+    for i in 0..(RAMP + 4) as u16 {
         sent.push(r.feed(&msr(seq + i, InterfaceState::Command, q)).unwrap().jnt_pos);
     }
-    assert_eq!(sent[0], f32s(c1));
-    assert_eq!(sent[1], f32s(c2));
-    // After c2 the step shrinks by at most a_max·T² a cycle, to rest.
+    for (k, c) in ramp.iter().enumerate() {
+        assert_eq!(sent[k], f32s(*c), "cycle {k}: the source's command within the bounds");
+    }
+    // After the last good command each step is the previous one less a_max·T²: braking from
+    // the last command, not held (step 0) and not extrapolated (the same step again).
     for j in 0..JOINTS {
-        let mut prev_step = c2[j] - c1[j];
-        let mut prev = f64::from(sent[1][j]);
-        for s in &sent[2..] {
+        let mut prev_step = last[j] - ramp[RAMP - 2][j];
+        let mut prev = f64::from(sent[RAMP - 1][j]);
+        for s in &sent[RAMP..] {
             let x = f64::from(s[j]);
             let step = x - prev;
-            assert!(step >= -1e-6 && step <= prev_step + 1e-6, "joint {j}: decelerating");
-            assert!(x <= c2[j] + 2.0 * (c2[j] - c1[j]) + 1e-6, "never extrapolated");
+            let want = (prev_step - accel_step(j)).max(0.0);
+            assert!((step - want).abs() < 1e-6, "joint {j}: step {step}, braking gives {want}");
+            assert!(step > 0.0, "joint {j}: stopped dead");
             prev_step = step;
             prev = x;
         }
-        assert!(prev_step.abs() < 1e-6, "joint {j} at rest");
     }
     let s = r.link.stats();
-    assert_eq!((s.source_misses, s.invalid_commands, s.command_cycles), (2, 2, 6));
+    assert_eq!((s.source_misses, s.invalid_commands, s.command_cycles), (2, 2, RAMP as u64 + 4));
 }
 
 #[test]
