@@ -134,6 +134,140 @@ impl Checker {
     }
 }
 
+/// Misbehaving inputs for `cycles`, then 4 s of valid ones: every command the port sends stays
+/// within the bounds, and tracking resumes (`closes`: the tool also closes half its error).
+fn misbehave_then_recover(cycles: &[Cycle], closes: bool) -> Result<(), TestCaseError> {
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let camera = workspace_camera();
+    let frame = frame_of(&camera, &[]);
+    let frames = [&frame];
+    let params = ControllerParams::default();
+    let period = params.period;
+    let mut ctl =
+        Controller::new(model.clone(), params.clone(), depth_perception(&camera)).unwrap();
+    ctl.set_mode(Mode::Follow, 0.0);
+    let mut port = CommandStream::new(ctl.joint_limits(), period).unwrap();
+    port.sync(&Q0, &[0.0; 7]).unwrap();
+    let mut checker = Checker {
+        limits: model
+            .joints
+            .iter()
+            .map(|j| (j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.acceleration))
+            .collect(),
+        period,
+        prev: Q0.to_vec(),
+        prev_step: vec![0.0; 7],
+    };
+    let operator_head = |t: f64| {
+        head(t, Vector3::new(1.6, 0.1, 1.1), looking_along(&Vector3::new(-1.0, 0.0, -0.2)))
+    };
+    let mut last_head = operator_head(0.0);
+    let mut t = 0.0;
+    for (k, c) in cycles.iter().enumerate() {
+        t += period;
+        match c.operator {
+            Operator::Nothing => {}
+            Operator::Mode(m) => {
+                ctl.set_mode([Mode::Follow, Mode::Circle, Mode::Stop][m as usize], t)
+            }
+            Operator::ThetaD(d) => {
+                let _ = ctl.set_theta_d(d);
+            }
+            Operator::Params { v_max, k_p } => {
+                ctl.set_params(ControllerParams { v_max, k_p, ..params.clone() }).unwrap();
+            }
+            Operator::BadParams => {
+                let bad = ControllerParams { rho: f64::NAN, ..params.clone() };
+                prop_assert!(ctl.set_params(bad).is_err());
+            }
+        }
+        let (cq, cqd) = port.state();
+        let (mut q, mut qd) = (cq.to_vec(), cqd.to_vec());
+        match c.state {
+            State::Commanded => {}
+            State::NanPosition(j) => q[j] = f64::NAN,
+            State::InfVelocity(j) => qd[j] = f64::INFINITY,
+            State::Jump(d) => q.iter_mut().for_each(|x| *x += d),
+        }
+        let h = match c.head {
+            Head::Fresh => {
+                last_head = operator_head(t);
+                Some(last_head)
+            }
+            Head::None => None,
+            Head::Nan => {
+                let mut h = operator_head(t);
+                h.position.x = f64::NAN;
+                Some(h)
+            }
+            Head::Future(dt) => Some(operator_head(t + dt)),
+            Head::Old(dt) => Some(operator_head(t - dt)),
+            Head::Repeat => Some(last_head),
+        };
+        let depth = match c.depth {
+            Depth::Fresh => Some(DepthInput { frames: &frames, stamp: t }),
+            Depth::None => None,
+            Depth::Stale => Some(DepthInput { frames: &frames, stamp: t - 1.0 }),
+            Depth::Future => Some(DepthInput { frames: &frames, stamp: t + 5.0 }),
+            Depth::NanStamp => Some(DepthInput { frames: &frames, stamp: f64::NAN }),
+        };
+        let time = if c.nan_time { f64::NAN } else { t };
+        let out =
+            ctl.step(&StepInput { t: time, q: &q, qd: &qd, head: h.as_ref(), depth }).ok().copied();
+        let (sent, _) = port.send(out.as_ref()).unwrap();
+        checker.check(k, sent.q())?;
+    }
+    // Valid inputs again: fresh head and depth, the commanded state, follow mode.
+    ctl.set_mode(Mode::Follow, t);
+    let resumed_at = t;
+    let mut interventions_at_2s = None;
+    let mut error_at_resume = None;
+    for k in 0..800 {
+        t += period;
+        let h = operator_head(t);
+        let (cq, cqd) = port.state();
+        let (q, qd) = (cq.to_vec(), cqd.to_vec());
+        let out = *ctl
+            .step(&StepInput {
+                t,
+                q: &q,
+                qd: &qd,
+                head: Some(&h),
+                depth: Some(DepthInput { frames: &frames, stamp: t }),
+            })
+            .unwrap();
+        let (sent, _) = port.send(Some(&out)).unwrap();
+        checker.check(cycles.len() + k, sent.q())?;
+        let d = ctl.diagnostics();
+        if error_at_resume.is_none() && d.head_status == HeadStatus::Tracking {
+            error_at_resume = Some(d.position_error.norm());
+        }
+        if t - resumed_at >= 2.0 && interventions_at_2s.is_none() {
+            interventions_at_2s = Some(port.stats().interventions);
+            // Within 2 s the controller tracks the head with clean inputs.
+            prop_assert_eq!(d.head_status, HeadStatus::Tracking);
+            prop_assert_eq!(d.mode, Mode::Follow);
+            prop_assert!(!d.status.contains(StepStatus::BAD_ROBOT_STATE));
+            prop_assert!(!d.status.contains(StepStatus::DEPTH_STALE));
+        }
+    }
+    // No guard intervention once the inputs are valid (the controller's own commands pass),
+    // and the tool approaches its target; with `closes`, within 4 s at least half the error
+    // it had when tracking resumed is gone, or it is within 5 mm (a controller that only
+    // braked or held would keep the error).
+    prop_assert_eq!(port.stats().interventions, interventions_at_2s.unwrap());
+    let d = ctl.diagnostics();
+    let (now, then) = (d.position_error.norm(), error_at_resume.unwrap());
+    let allowed = if closes { 0.5 * then + 0.005 } else { then + 1e-3 };
+    prop_assert!(
+        now <= allowed,
+        "error {} at the end, {} when tracking resumed",
+        d.position_error.norm(),
+        error_at_resume.unwrap()
+    );
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
@@ -141,100 +275,17 @@ proptest! {
     fn every_command_stays_within_the_bounds_and_tracking_recovers(
         cycles in prop::collection::vec(cycle(), 50..400),
     ) {
-        let model = RobotModel::builtin("lwr4").unwrap();
-        let camera = workspace_camera();
-        let frame = frame_of(&camera, &[]);
-        let frames = [&frame];
-        let params = ControllerParams::default();
-        let period = params.period;
-        let mut ctl = Controller::new(model.clone(), params.clone(), depth_perception(&camera)).unwrap();
-        ctl.set_mode(Mode::Follow, 0.0);
-        let mut port = CommandStream::new(ctl.joint_limits(), period).unwrap();
-        port.sync(&Q0, &[0.0; 7]).unwrap();
-        let mut checker = Checker {
-            limits: model.joints.iter().map(|j| (j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.acceleration)).collect(),
-            period,
-            prev: Q0.to_vec(),
-            prev_step: vec![0.0; 7],
-        };
-        let operator_head = |t: f64| head(t, Vector3::new(1.6, 0.1, 1.1), looking_along(&Vector3::new(-1.0, 0.0, -0.2)));
-        let mut last_head = operator_head(0.0);
-        let mut t = 0.0;
-        for (k, c) in cycles.iter().enumerate() {
-            t += period;
-            match c.operator {
-                Operator::Nothing => {}
-                Operator::Mode(m) => ctl.set_mode([Mode::Follow, Mode::Circle, Mode::Stop][m as usize], t),
-                Operator::ThetaD(d) => { let _ = ctl.set_theta_d(d); }
-                Operator::Params { v_max, k_p } => {
-                    ctl.set_params(ControllerParams { v_max, k_p, ..params.clone() }).unwrap();
-                }
-                Operator::BadParams => {
-                    let bad = ControllerParams { rho: f64::NAN, ..params.clone() };
-                    prop_assert!(ctl.set_params(bad).is_err());
-                }
-            }
-            let (cq, cqd) = port.state();
-            let (mut q, mut qd) = (cq.to_vec(), cqd.to_vec());
-            match c.state {
-                State::Commanded => {}
-                State::NanPosition(j) => q[j] = f64::NAN,
-                State::InfVelocity(j) => qd[j] = f64::INFINITY,
-                State::Jump(d) => q.iter_mut().for_each(|x| *x += d),
-            }
-            let h = match c.head {
-                Head::Fresh => { last_head = operator_head(t); Some(last_head) }
-                Head::None => None,
-                Head::Nan => { let mut h = operator_head(t); h.position.x = f64::NAN; Some(h) }
-                Head::Future(dt) => Some(operator_head(t + dt)),
-                Head::Old(dt) => Some(operator_head(t - dt)),
-                Head::Repeat => Some(last_head),
-            };
-            let depth = match c.depth {
-                Depth::Fresh => Some(DepthInput { frames: &frames, stamp: t }),
-                Depth::None => None,
-                Depth::Stale => Some(DepthInput { frames: &frames, stamp: t - 1.0 }),
-                Depth::Future => Some(DepthInput { frames: &frames, stamp: t + 5.0 }),
-                Depth::NanStamp => Some(DepthInput { frames: &frames, stamp: f64::NAN }),
-            };
-            let time = if c.nan_time { f64::NAN } else { t };
-            let out = ctl.step(&StepInput { t: time, q: &q, qd: &qd, head: h.as_ref(), depth }).ok().copied();
-            let (sent, _) = port.send(out.as_ref()).unwrap();
-            checker.check(k, sent.q())?;
-        }
-        // Valid inputs again: fresh head and depth, the commanded state, follow mode.
-        ctl.set_mode(Mode::Follow, t);
-        let resumed_at = t;
-        let mut interventions_at_2s = None;
-        let mut error_at_resume = None;
-        for k in 0..800 {
-            t += period;
-            let h = operator_head(t);
-            let (cq, cqd) = port.state();
-            let (q, qd) = (cq.to_vec(), cqd.to_vec());
-            let out = *ctl
-                .step(&StepInput { t, q: &q, qd: &qd, head: Some(&h), depth: Some(DepthInput { frames: &frames, stamp: t }) })
-                .unwrap();
-            let (sent, _) = port.send(Some(&out)).unwrap();
-            checker.check(cycles.len() + k, sent.q())?;
-            let d = ctl.diagnostics();
-            if error_at_resume.is_none() && d.head_status == HeadStatus::Tracking {
-                error_at_resume = Some(d.position_error.norm());
-            }
-            if t - resumed_at >= 2.0 && interventions_at_2s.is_none() {
-                interventions_at_2s = Some(port.stats().interventions);
-                // Within 2 s the controller tracks the head with clean inputs.
-                prop_assert_eq!(d.head_status, HeadStatus::Tracking);
-                prop_assert_eq!(d.mode, Mode::Follow);
-                prop_assert!(!d.status.contains(StepStatus::BAD_ROBOT_STATE));
-                prop_assert!(!d.status.contains(StepStatus::DEPTH_STALE));
-            }
-        }
-        // No guard intervention once the inputs are valid (the controller's own commands pass),
-        // and the tool approaches its target.
-        prop_assert_eq!(port.stats().interventions, interventions_at_2s.unwrap());
-        let d = ctl.diagnostics();
-        prop_assert!(d.position_error.norm() <= error_at_resume.unwrap() + 1e-3,
-            "error {} at the end, {} when tracking resumed", d.position_error.norm(), error_at_resume.unwrap());
+        misbehave_then_recover(&cycles, false)?;
+    }
+
+    /// Open finding (docs/controller.md, "Degraded inputs"): after some of these sequences the
+    /// controller reports tracking in follow mode with every status clear and a task scale of
+    /// 1, yet commands zero acceleration with the arm at rest 1.3 m from its target.
+    #[test]
+    #[ignore = "open finding: after misbehaving inputs the arm can stay at rest while tracking"]
+    fn after_misbehaving_inputs_the_tool_closes_on_its_target(
+        cycles in prop::collection::vec(cycle(), 50..400),
+    ) {
+        misbehave_then_recover(&cycles, true)?;
     }
 }
