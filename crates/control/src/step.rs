@@ -451,7 +451,7 @@ impl Controller {
             status |= StepStatus::SOLVER_FALLBACK;
         }
         let sns_status = solution.status();
-        if sns_status == Status::Infeasible || sns_status == Status::BadInput {
+        if matches!(sns_status, Status::Infeasible | Status::BadInput | Status::Degenerate) {
             status |= StepStatus::SOLVER_FALLBACK;
         }
         let scales = solution.scales();

@@ -135,7 +135,8 @@ impl Checker {
 }
 
 /// Misbehaving inputs for `cycles`, then 4 s of valid ones: every command the port sends stays
-/// within the bounds, and tracking resumes (`closes`: the tool also closes half its error).
+/// within the bounds, and tracking resumes (`closes`: the tool also closes half its error, or
+/// what one second at the speed limit closes).
 fn misbehave_then_recover(cycles: &[Cycle], closes: bool) -> Result<(), TestCaseError> {
     let model = RobotModel::builtin("lwr4").unwrap();
     let camera = workspace_camera();
@@ -162,6 +163,7 @@ fn misbehave_then_recover(cycles: &[Cycle], closes: bool) -> Result<(), TestCase
         head(t, Vector3::new(1.6, 0.1, 1.1), looking_along(&Vector3::new(-1.0, 0.0, -0.2)))
     };
     let mut last_head = operator_head(0.0);
+    let mut speed_limit = params.v_max;
     let mut t = 0.0;
     for (k, c) in cycles.iter().enumerate() {
         t += period;
@@ -175,6 +177,7 @@ fn misbehave_then_recover(cycles: &[Cycle], closes: bool) -> Result<(), TestCase
             }
             Operator::Params { v_max, k_p } => {
                 ctl.set_params(ControllerParams { v_max, k_p, ..params.clone() }).unwrap();
+                speed_limit = v_max;
             }
             Operator::BadParams => {
                 let bad = ControllerParams { rho: f64::NAN, ..params.clone() };
@@ -258,7 +261,8 @@ fn misbehave_then_recover(cycles: &[Cycle], closes: bool) -> Result<(), TestCase
     prop_assert_eq!(port.stats().interventions, interventions_at_2s.unwrap());
     let d = ctl.diagnostics();
     let (now, then) = (d.position_error.norm(), error_at_resume.unwrap());
-    let allowed = if closes { 0.5 * then + 0.005 } else { then + 1e-3 };
+    // Half the error, or what 1 s at the operator's last speed limit closes.
+    let allowed = if closes { then - (0.5 * then).min(speed_limit) + 0.005 } else { then + 1e-3 };
     prop_assert!(
         now <= allowed,
         "error {} at the end, {} when tracking resumed",
@@ -278,9 +282,10 @@ proptest! {
         misbehave_then_recover(&cycles, false)?;
     }
 
-    /// Open finding (docs/controller.md, "Degraded inputs"): after some of these sequences the
-    /// controller reports tracking in follow mode with every status clear and a task scale of
-    /// 1, yet commands zero acceleration with the arm at rest 1.3 m from its target.
+    /// Open finding (docs/sns.md, "Open findings"): after some of these sequences the arm rests
+    /// 1.3 m from its target while tracking in follow mode: every cycle the SNS primary level
+    /// cycles to its iteration cap (`Degenerate`, now flagged `solver_fallback`) and brakes
+    /// (crates/sns/tests/cases.rs, `a_large_task_acceleration_…`).
     #[test]
     #[ignore = "open finding: after misbehaving inputs the arm can stay at rest while tracking"]
     fn after_misbehaving_inputs_the_tool_closes_on_its_target(

@@ -352,3 +352,41 @@ fn scaled_command_drops_the_unseen_joint_to_its_least_value() {
     assert!((s[0] - 0.5).abs() < 1e-15, "{s:?}");
     assert_eq!(u, vec![1.0, 1.0, 0.1]);
 }
+
+/// A task acceleration two orders of magnitude above the Jacobian's entries (the LWR4's tool at
+/// rest, 1.3 m from its target at 1 m/s: `k_v v = 199 m/s²`), with the controller's relative
+/// rank tolerance 1e-3. The scale variable's column `−ẋ` sets the rank reference, so that the
+/// Jacobian's weaker directions count as lost and the primary level cycles to its iteration
+/// cap: `Degenerate`, scale 0, the arm brakes and holds every cycle (found by
+/// `crates/control/tests/guarded_step.rs`). Open (docs/sns.md, "Open findings"): normalising
+/// that column fixes this case, but it also changed the campaign's contact attribution in three
+/// smoke episodes and the unreachable-target behaviour; not landed yet.
+#[test]
+#[ignore = "open finding: the primary level cycles when the scale column dominates the rank reference"]
+fn a_large_task_acceleration_does_not_hide_the_jacobian_under_the_rank_tolerance() {
+    let cols: [[f64; 3]; 7] = [
+        [0.10076076610398538, -0.6994734824801905, 0.0],
+        [-0.06634431396828193, -0.014610249600322922, -0.7047757130641198],
+        [0.0760787635904407, -0.5474425320790199, -0.028640318876695922],
+        [-0.2601519311847152, -0.06263316869682056, 0.48634737533194966],
+        [0.0153952304795131, -0.15232481308004642, 0.002545294101359695],
+        [0.1800873191018942, 0.01641711671083271, -0.10676626703971367],
+        [8.673617379884035e-18, 0.0, -5.204170427930421e-18],
+    ];
+    let j = DMatrix::from_fn(3, 7, |r, c| cols[c][r]);
+    let dx = [181.35976569039508, 30.857129234207775, 76.49109358741444];
+    let a = 300f64.to_radians();
+    let (lo, hi) = (vec![-a; 7], vec![a; 7]);
+    let mut p = FixedProblem::new(7).unwrap();
+    p.set_box(&lo, &hi, None).unwrap();
+    p.push_task(&j, &dx, &[0.0; 3]).unwrap();
+    let mut ws = FixedWorkspace::new(&p);
+    let opts = SolverOptions { rank_tol: 1e-3, ..SolverOptions::default() };
+    let sol = solve(&opts, &p, &mut ws);
+    assert_eq!(sol.status(), Status::Scaled);
+    let s = sol.scales()[0];
+    let best = lp_scale(&j, &dx, &[0.0; 3], &lo, &hi).expect("the LP decides");
+    assert!((s - best).abs() < 1e-9 && s > 0.01, "scale {s}, LP optimum {best}");
+    assert_in_box(sol.command(), &lo, &hi);
+    assert!(task_residual(&j, sol.command(), &[0.0; 3], s, &dx) < 1e-9);
+}
