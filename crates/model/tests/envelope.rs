@@ -330,11 +330,12 @@ fn every_control_point_covers_the_housing_it_sits_in() {
         let model = RobotModel::builtin(&env.name).unwrap();
         let zero = kinematics(&model, &vec![0.0; model.dof()]);
         let body_of = |link: &str| model.frames[model.frame_id(link).unwrap()].body;
-        let mut covered = 0;
+        let mut inside = vec![0usize; model.control_points.len()];
         for q in configurations(&model) {
             let data = kinematics(&model, &q);
             let world = housings_world(&model, env.frame, &housings, &zero, &data);
-            for (cp, at) in model.control_points.iter().zip(data.control_points()) {
+            for (k, (cp, at)) in model.control_points.iter().zip(data.control_points()).enumerate()
+            {
                 let bodies = match cp.location {
                     PointLocation::BetweenJoints { from, to, .. } => from..=to + 1,
                     PointLocation::OnBody { body, .. } => body..=body,
@@ -345,7 +346,7 @@ fn every_control_point_covers_the_housing_it_sits_in() {
                     if !bodies.contains(&body_of(link)) || d > solid.radius {
                         continue;
                     }
-                    covered += 1;
+                    inside[k] += 1;
                     assert!(
                         cp.radius >= d + solid.radius - 1e-9,
                         "{}: control point `{}` (radius {}) does not cover `{link}` ({:.4} m needed, q = {q:?})",
@@ -357,6 +358,22 @@ fn every_control_point_covers_the_housing_it_sits_in() {
                 }
             }
         }
-        assert!(covered > 0, "{}: no control point sits in a documented housing", env.name);
+        // Every body point sits in a documented part at some configuration (a point off its
+        // link would otherwise never be checked). Not the tool tip (no housing), and not yet
+        // the Panda's forearm_1 and forearm_3: on the straight line between the joint-4 and
+        // joint-6 origins, which the link's kinked capsules leave (an open finding,
+        // docs/robot-description.md).
+        let open = ["panda/forearm_1", "panda/forearm_3"];
+        for (cp, &n) in model.control_points.iter().zip(&inside) {
+            let id = format!("{}/{}", env.name, cp.name);
+            if cp.name == "tool_tip" || open.contains(&id.as_str()) {
+                assert!(
+                    n == 0 || cp.name == "tool_tip",
+                    "{id} is covered now: take it off the open list"
+                );
+                continue;
+            }
+            assert!(n > 0, "{id} lies in no documented housing at any tested configuration");
+        }
     }
 }
