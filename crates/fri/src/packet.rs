@@ -439,7 +439,8 @@ fn check_sample_time(t: f32) -> Result<(), PacketError> {
 impl MeasurementPacket {
     /// Decodes and validates a measurement datagram: exact length 916, size field 916, id
     /// 0x2006, known state and quality, sample times finite within 1–100 ms, and finite joint
-    /// positions (measured, commanded, offset) and timestamp — the values the link acts on.
+    /// positions (measured, commanded, offset, and their sum as `f32`) and timestamp — the
+    /// values the link acts on.
     /// Other floats are passed through bit-exact, unchecked.
     pub fn decode(b: &[u8]) -> Result<Self, PacketError> {
         let header = get_header(b, MSR_SIZE, MSR_ID)?;
@@ -485,6 +486,11 @@ impl MeasurementPacket {
         check_finite("msr_jnt_pos", &p.msr_jnt_pos)?;
         check_finite("cmd_jnt_pos", &p.cmd_jnt_pos)?;
         check_finite("cmd_jnt_pos_offset", &p.cmd_jnt_pos_offset)?;
+        // The mirror the link answers in monitor mode must be a finite `f32` on the wire too:
+        // two finite positions near the `f32` range sum beyond it (found by the `link` fuzz
+        // target: the answer carried ±∞).
+        let mirror = p.mirror().map(|x| x as f32);
+        check_finite("cmd_jnt_pos + cmd_jnt_pos_offset", &mirror)?;
         Ok(p)
     }
 
