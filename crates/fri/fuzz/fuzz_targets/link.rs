@@ -1,6 +1,10 @@
 //! The link on a stream of arbitrary datagrams (split at 0xFF 0xFE markers), with the header
-//! forced valid half of the time so the state machine is reached: no panic, and every command
-//! sent in command mode stays within v_max·Δt of the measured position.
+//! forced valid half of the time so the state machine is reached: no panic, every answer
+//! decodes, and every command sent in command mode stays within v_max·Δt of the link's
+//! previous answer and within the position limits, or no farther outside them than that
+//! answer (the guard's promise; an earlier version
+//! asserted the distance to the measured position, which an absurd measurement breaks while
+//! the link rightly holds its command).
 #![no_main]
 
 use std::time::{Duration, Instant};
@@ -31,6 +35,7 @@ fuzz_target!(|data: &[u8]| {
     let mut link = Link::new(cfg.clone()).unwrap();
     let mut src = Wild(7);
     let mut t = Instant::now();
+    let mut prev: Option<[f32; JOINTS]> = None;
     for (i, chunk) in data.split(|&b| b == 0xFF).enumerate() {
         let mut buf = [0u8; MSR_SIZE];
         let n = chunk.len().min(MSR_SIZE);
@@ -43,15 +48,26 @@ fuzz_target!(|data: &[u8]| {
             chunk
         };
         t += Duration::from_millis(u64::from(chunk.first().copied().unwrap_or(1) % 8));
-        let q = MeasurementPacket::decode(dgram).ok().map(|p| (p.msr_jnt_pos, p.cmd_sample_time));
+        let dt = MeasurementPacket::decode(dgram).ok().map(|p| p.cmd_sample_time);
         if let Ok(answer) = link.handle(dgram, t, &mut src) {
             let a = CommandPacket::decode(answer).expect("the link's answer decodes");
-            if let (LinkPhase::Command, Some((qm, dt))) = (link.stats().phase, q) {
+            // The guard's promise: a command stays within v_max·Δt of the link's previous one
+            // (not of the measurement, which a lagging arm or a bad packet puts anywhere), and
+            // within the position limits.
+            if let (LinkPhase::Command, Some(dt), Some(prev)) = (link.stats().phase, dt, prev) {
                 for j in 0..JOINTS {
+                    let (x, p) = (f64::from(a.jnt_pos[j]), f64::from(prev[j]));
                     let step = cfg.v_max[j] * f64::from(dt);
-                    assert!((f64::from(a.jnt_pos[j]) - f64::from(qm[j])).abs() <= step);
+                    // (+ two f32 spacings at p: the wire's resolution, 0.25 rad at 3·10⁶ rad.)
+                    let ulps = 2.0 * f64::from(f32::EPSILON) * p.abs();
+                    assert!((x - p).abs() <= step * (1.0 + 1e-6) + 1e-6 + ulps, "joint {j}: {p} -> {x}");
+                    // Within the limits, or (after a re-sync at a KRC already outside them)
+                    // no farther outside than the previous command.
+                    let out = |v: f64| (cfg.q_min[j] - v).max(v - cfg.q_max[j]).max(0.0);
+                    assert!(out(x) <= out(p), "joint {j}: {p} -> {x} leaves the limits");
                 }
             }
+            prev = Some(a.jnt_pos);
         }
         link.check_stale(t, &mut src);
     }
