@@ -60,7 +60,10 @@ fuzz_target!(|data: &[u8]| {
                     let step = cfg.v_max[j] * f64::from(dt);
                     // (+ two f32 spacings at p: the wire's resolution, 0.25 rad at 3·10⁶ rad.)
                     let ulps = 2.0 * f64::from(f32::EPSILON) * p.abs();
-                    assert!((x - p).abs() <= step * (1.0 + 1e-6) + 1e-6 + ulps, "joint {j}: {p} -> {x}");
+                    assert!(
+                        (x - p).abs() <= step * (1.0 + 1e-6) + 1e-6 + ulps,
+                        "joint {j}: {p} -> {x}"
+                    );
                     // Within the limits, or (after a re-sync at a KRC already outside them)
                     // no farther outside than the previous command.
                     let out = |v: f64| (cfg.q_min[j] - v).max(v - cfg.q_max[j]).max(0.0);
