@@ -489,44 +489,27 @@ fn after_a_timeout_in_cmd_the_link_brakes_from_its_last_command_instead_of_stopp
     assert_eq!(a.jnt_pos, elsewhere);
 }
 
-/// The fuzzer's `link` input of 2026-12-22 (`tests/fuzz-regressions/`), replayed as the target
-/// does: every answer the link writes decodes as a command packet.
+/// A commanded position and an FRI offset that are each a finite `f32` but sum beyond the
+/// type's range (found by the `link` fuzz target, 2026-12-22; its input is the target's seed
+/// `crates/fri/fuzz/seeds/link/mirror-beyond-f32`): the link answered that mirror as ±∞ on the
+/// wire in monitor mode. Such a measurement is malformed and never answered; just inside the
+/// range it is answered with finite values.
 #[test]
-fn fuzz_regression_every_answer_decodes() {
-    use tandem_fri::packet::MSR_SIZE;
-    use tandem_fri::{CommandPacket, JointCommandSource, MeasuredState};
-    struct Wild(u32);
-    impl JointCommandSource for Wild {
-        fn on_measurement(&mut self, m: &MeasuredState) -> Option<[f64; JOINTS]> {
-            self.0 = self.0.wrapping_mul(1_103_515_245).wrapping_add(12_345);
-            match self.0 % 4 {
-                0 => None,
-                1 => Some([f64::NAN; JOINTS]),
-                2 => Some(m.q.map(|q| q + 10.0)),
-                _ => Some(m.q_krc),
-            }
-        }
-    }
-    let data = include_bytes!("fuzz-regressions/link-answer-does-not-decode.bin");
-    let mut link = Link::new(LinkConfig::lwr4()).unwrap();
-    let mut src = Wild(7);
-    let mut t = std::time::Instant::now();
-    for (i, chunk) in data.split(|&b| b == 0xFF).enumerate() {
-        let mut buf = [0u8; MSR_SIZE];
-        let n = chunk.len().min(MSR_SIZE);
-        buf[..n].copy_from_slice(&chunk[..n]);
-        let dgram: &[u8] = if i % 2 == 0 {
-            buf[4..6].copy_from_slice(&(MSR_SIZE as u16).to_le_bytes());
-            buf[6..8].copy_from_slice(&0x2006u16.to_le_bytes());
-            &buf
-        } else {
-            chunk
-        };
-        t += std::time::Duration::from_millis(u64::from(chunk.first().copied().unwrap_or(1) % 8));
-        if let Ok(answer) = link.handle(dgram, t, &mut src) {
-            let a = CommandPacket::decode(answer);
-            assert!(a.is_ok(), "datagram {i}: {a:?}; answer {answer:?}");
-        }
-        link.check_stale(t, &mut src);
-    }
+fn a_mirror_beyond_the_f32_range_is_malformed_and_never_answered() {
+    let mut r = Rig::new();
+    let q = [0.1f32; JOINTS];
+    assert!(r.feed(&msr(1, InterfaceState::Monitor, q)).is_ok());
+    let mut p = msr(2, InterfaceState::Monitor, q);
+    p.cmd_jnt_pos[0] = f32::MAX;
+    p.cmd_jnt_pos_offset[0] = f32::MAX;
+    let field = "cmd_jnt_pos + cmd_jnt_pos_offset";
+    assert_eq!(
+        MeasurementPacket::decode(&bytes(&p)),
+        Err(tandem_fri::packet::PacketError::NonFinite { field, index: 0 })
+    );
+    assert!(matches!(r.feed(&p), Err(Dropped::Malformed(_))));
+    // The largest sum that still is an f32: answered, finite.
+    p.cmd_jnt_pos_offset[0] = 0.0;
+    let a = r.feed(&p).unwrap();
+    assert!(a.jnt_pos.iter().all(|x| x.is_finite()), "{:?}", a.jnt_pos);
 }
