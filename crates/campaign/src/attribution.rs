@@ -6,8 +6,11 @@
 //! the cycle reduced it), otherwise **person-caused** (the person or the obstacle moved into a
 //! robot that was braking or at rest). In contact, where the clearance may not resolve the
 //! motion (a capsule's axis inside a box is at −radius at any depth), a robot that moved
-//! without changing the clearance (by more than [`RESOLUTION_M`]) is counted as the cause. The robot's approach speed is the
-//! reduction over the period (negative: the robot moved away).
+//! without changing the clearance (by more than [`RESOLUTION_M`]) is counted as the cause; a
+//! robot *moved* when a joint turned by more than [`RESOLUTION_RAD`] over the cycle (below it
+//! no point of the arm moves by more than a few nanometres: a robot at rest whose command
+//! carries rounding). The robot's approach speed is the reduction over the period (negative:
+//! the robot moved away).
 
 use serde::{Deserialize, Serialize};
 use tandem_model::{KinematicsData, forward_kinematics};
@@ -16,6 +19,10 @@ use tandem_sim::{Record, World};
 
 /// Clearance changes up to this are rounding, not motion \[m\].
 pub const RESOLUTION_M: f64 = 1e-9;
+
+/// Joint displacements over a cycle up to this are rounding, not motion \[rad\]: at the
+/// built-in arms' reach (≤ 1.3 m) they move a point by at most [`RESOLUTION_M`]'s order.
+pub const RESOLUTION_RAD: f64 = 1e-9;
 
 /// Who made an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -106,7 +113,10 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
                     // In contact, the clearance can stop resolving the motion (a capsule whose
                     // axis is inside a box is at −radius however deep): a robot that moved
                     // without changing it is counted as the cause (conservative).
-                    let robot_moved = row.diag.q[..n] != record.rows[k - 1].diag.q[..n];
+                    let robot_moved = row.diag.q[..n]
+                        .iter()
+                        .zip(&record.rows[k - 1].diag.q[..n])
+                        .any(|(a, b)| (a - b).abs() > RESOLUTION_RAD);
                     let reduced = moved[b] < before - RESOLUTION_M
                         || ((moved[b] - before).abs() <= RESOLUTION_M
                             && before <= 0.0

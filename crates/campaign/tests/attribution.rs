@@ -128,6 +128,16 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
         assert_eq!(e.cause, Cause::Person, "{e:?}");
         assert_eq!(e.robot_approach_mps, 0.0);
     }
+    // The same with the arm "at rest" the way a controller's rounding leaves it: every joint
+    // alternating by 10⁻¹² rad. Inside the box the clearance does not resolve that, and a
+    // robot that moved would be counted as the cause; this one did not move (RESOLUTION_RAD).
+    let jitter = record(&s, &world, 300, |t| {
+        let sign = if ((t / PERIOD).round() as usize).is_multiple_of(2) { 1.0 } else { -1.0 };
+        q0().iter().map(|q| q + sign * 1e-12).collect()
+    });
+    let ev = events(&world, &jitter, 0.01);
+    assert!(ev.iter().filter(|e| e.contact).count() > 10, "{ev:?}");
+    assert!(ev.iter().all(|e| e.cause == Cause::Person), "{ev:?}");
 }
 
 #[test]

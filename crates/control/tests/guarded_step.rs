@@ -282,12 +282,12 @@ proptest! {
         misbehave_then_recover(&cycles, false)?;
     }
 
-    /// Open finding (docs/sns.md, "Open findings"): after some of these sequences the arm rests
-    /// 1.3 m from its target while tracking in follow mode: every cycle the SNS primary level
-    /// cycles to its iteration cap (`Degenerate`, now flagged `solver_fallback`) and brakes
-    /// (crates/sns/tests/cases.rs, `a_large_task_acceleration_…`).
+    /// After misbehaving inputs the tool closes on its target again. This found that the SNS
+    /// primary level could cycle to its iteration cap every cycle (`Degenerate`, the arm
+    /// braking and holding 1.3 m from its target while tracking) when the task acceleration
+    /// dwarfed the Jacobian; fixed in the solver (docs/sns.md, "Tolerances": the scale
+    /// column), the problem kept in crates/sns/tests/cases.rs.
     #[test]
-    #[ignore = "open finding: after misbehaving inputs the arm can stay at rest while tracking"]
     fn after_misbehaving_inputs_the_tool_closes_on_its_target(
         cycles in prop::collection::vec(cycle(), 50..400),
     ) {

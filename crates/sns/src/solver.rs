@@ -184,6 +184,9 @@ where
     ztmp: OMatrix<f64, N, N>,
     s: f64,
     s_state: i8,
+    /// Phase 1's scale column in the factorisation is `−ẋ · s_column` (see [`pack_free`]); the
+    /// least-squares step of the scale is multiplied back by it.
+    s_column: f64,
     /// The primary path saturated or released a joint (its command may hold self-motion).
     moved: bool,
     /// `ls` holds the factorization of the primary task's free columns (`ws.idx` maps them).
@@ -242,6 +245,7 @@ where
             ztmp: OMatrix::zeros_generic(nc, nc),
             s: 0.0,
             s_state: AT_LOWER,
+            s_column: 1.0,
             moved: false,
             factored_free: false,
             iterations: 0,
@@ -722,12 +726,30 @@ where
     }
     if with_s && ws.s_state == FREE {
         ws.idx[nf] = n;
+        ws.s_column = scale_column(t);
         for r in 0..m {
-            ws.ls.at[(nf, r)] = -t.desired[r];
+            ws.ls.at[(nf, r)] = -t.desired[r] * ws.s_column;
         }
         nf += 1;
     }
     nf
+}
+
+/// The factor that brings phase 1's scale column `−ẋ` to the Jacobian's norm (`docs/sns.md`,
+/// "Tolerances"): the rank test is relative to the largest pivot, and a task acceleration two
+/// orders of magnitude above the Jacobian's entries would otherwise push the Jacobian's weaker
+/// directions under it. Scaling a column leaves the set of solutions of `A x = y` the same up
+/// to the change of variable, which [`advance`] undoes.
+fn scale_column<N: Dim, M: Dim>(t: &Task<N, M>) -> f64
+where
+    DefaultAllocator: SnsAllocator<N, M>,
+{
+    let desired = norm2(&t.desired, t.m).sqrt();
+    if desired > 0.0 && t.norm > 0.0 && (t.norm / desired).is_finite() {
+        t.norm / desired
+    } else {
+        1.0
+    }
 }
 
 /// Moves the primary command so that the task value advances by `θ · ws.dir`, `θ ≤ budget`,
@@ -758,6 +780,9 @@ where
         ws.ls.factor(m, nf, opts.rank_tol, t.norm);
         ws.factored_free = !(with_s && ws.s_state == FREE);
         let res2 = ws.ls.solve(&ws.dir, &mut ws.dx, &mut ws.res);
+        if with_s && ws.s_state == FREE {
+            ws.dx[nf - 1] *= ws.s_column;
+        }
         if res2 > 1e-18 * dir2 {
             // The free joints cannot produce the direction: multiplier test. ν = residual is a
             // dual vector with νᵀJ_free = 0; a saturated variable with νᵀJ_i of the wrong sign

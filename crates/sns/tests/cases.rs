@@ -355,14 +355,12 @@ fn scaled_command_drops_the_unseen_joint_to_its_least_value() {
 
 /// A task acceleration two orders of magnitude above the Jacobian's entries (the LWR4's tool at
 /// rest, 1.3 m from its target at 1 m/s: `k_v v = 199 m/s²`), with the controller's relative
-/// rank tolerance 1e-3. The scale variable's column `−ẋ` sets the rank reference, so that the
-/// Jacobian's weaker directions count as lost and the primary level cycles to its iteration
-/// cap: `Degenerate`, scale 0, the arm brakes and holds every cycle (found by
-/// `crates/control/tests/guarded_step.rs`). Open (docs/sns.md, "Open findings"): normalising
-/// that column fixes this case, but it also changed the campaign's contact attribution in three
-/// smoke episodes and the unreachable-target behaviour; not landed yet.
+/// rank tolerance 1e-3. With the scale variable's column `−ẋ` as it is, it set the rank
+/// reference, the Jacobian's weaker directions counted as lost and the primary level cycled to
+/// its iteration cap: `Degenerate`, scale 0, the arm braking and holding every cycle (found by
+/// `crates/control/tests/guarded_step.rs`). The column is now brought to the Jacobian's norm
+/// (docs/sns.md, "Tolerances"); the LP optimum is the reference.
 #[test]
-#[ignore = "open finding: the primary level cycles when the scale column dominates the rank reference"]
 fn a_large_task_acceleration_does_not_hide_the_jacobian_under_the_rank_tolerance() {
     let cols: [[f64; 3]; 7] = [
         [0.10076076610398538, -0.6994734824801905, 0.0],
