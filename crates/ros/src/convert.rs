@@ -486,6 +486,28 @@ mod tests {
         let mut zero = ok.clone();
         zero.pose.orientation = Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 0.0 };
         assert_eq!(head_sample(&zero, "world", &CLOCK), Err(Rejection::NotUnitQuaternion(0.0)));
+        // The norm tolerance, 1e-3, probed on both sides of both bounds (a quaternion of a
+        // general rotation, scaled to the norm).
+        let unit = NQuaternion::new(0.5, 0.5, -0.5, 0.5);
+        for (norm, accepted) in
+            [(0.9989, false), (0.9991, true), (1.0009, true), (1.0011, false), (1.0, true)]
+        {
+            let q = unit * norm;
+            let mut m = ok.clone();
+            m.pose.orientation = Quaternion { x: q.i, y: q.j, z: q.k, w: q.w };
+            match head_sample(&m, "world", &CLOCK) {
+                Ok(s) => {
+                    assert!(accepted, "norm {norm} accepted");
+                    let r = UnitQuaternion::from_quaternion(unit).to_rotation_matrix();
+                    assert!((s.rotation - r.matrix()).norm() < 1e-12, "norm {norm} normalised");
+                }
+                Err(Rejection::NotUnitQuaternion(n)) => {
+                    assert!(!accepted, "norm {norm} rejected");
+                    assert!((n - norm).abs() < 1e-12, "{n} reported for {norm}");
+                }
+                Err(e) => panic!("norm {norm}: {e}"),
+            }
+        }
         let mut frame = ok.clone();
         frame.header.frame_id = "map".into();
         assert!(matches!(head_sample(&frame, "world", &CLOCK), Err(Rejection::WrongFrame { .. })));
@@ -535,11 +557,51 @@ mod tests {
         be.is_bigendian = 1;
         depth_image(&be, &cam, "cam", &CLOCK, &mut out).unwrap();
         assert_eq!(out.get(0, 0), Some(3.0));
-        // A padded step is accepted when the data holds step × height bytes.
-        let mut padded = image("16UC1", 2, &1000u16.to_le_bytes());
-        padded.step = 640 * 2 + 64;
-        padded.data.0.resize(padded.step as usize * 480, 0);
-        depth_image(&padded, &cam, "cam", &CLOCK, &mut out).unwrap();
+        assert_eq!(out.get(639, 479), Some(3.0));
+        // 16UC1 big-endian: 0x0B 0xB8 is 3000 mm (read little-endian it would be 47115 mm,
+        // beyond the camera's 4 m: no reading).
+        let mut be16 = image("16UC1", 2, &3000u16.to_be_bytes());
+        be16.is_bigendian = 1;
+        depth_image(&be16, &cam, "cam", &CLOCK, &mut out).unwrap();
+        all_pixels(&out, 3.0);
+    }
+
+    /// Every pixel of `out` is `expected` (m, within f32 rounding of millimetres).
+    fn all_pixels(out: &DepthImage, expected: f32) {
+        for v in 0..480 {
+            for u in 0..640 {
+                let d = out.get(u, v);
+                assert!(d.is_some_and(|d| (d - expected).abs() < 1e-6), "pixel ({u}, {v}): {d:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_padded_step_is_honoured_in_both_encodings() {
+        // Each row holds its 640 pixels, then 64 bytes of padding filled with 0xFF (65535 mm or
+        // a NaN: no reading, if read as pixels). Every pixel must decode to its row's value:
+        // rows read at the width's stride instead of `step` would start in the padding.
+        let cam = camera();
+        let mut out = DepthImage::for_camera(&cam);
+        for (encoding, bpp, pixel) in [
+            ("16UC1", 2usize, 1000u16.to_le_bytes().to_vec()),
+            ("32FC1", 4, 1.0f32.to_le_bytes().to_vec()),
+        ] {
+            let step = 640 * bpp + 64;
+            let mut data = Vec::with_capacity(step * 480);
+            for _ in 0..480 {
+                for _ in 0..640 {
+                    data.extend_from_slice(&pixel);
+                }
+                data.resize(data.len() + 64, 0xFF);
+            }
+            let mut padded = image(encoding, bpp as u32, &pixel);
+            padded.step = step as u32;
+            padded.data = Bytes(data);
+            out.fill_no_reading();
+            depth_image(&padded, &cam, "cam", &CLOCK, &mut out).unwrap();
+            all_pixels(&out, 1.0);
+        }
     }
 
     #[test]
@@ -695,8 +757,19 @@ mod tests {
         ));
         let s = f.accept(&js(&[0.001; 3], 1.01), &CLOCK, 1.01).unwrap();
         assert_eq!(f.newest().t, s.t);
-        // Slight clock skew is tolerated.
-        assert!(f.accept(&js(&[0.001; 3], 1.05), &CLOCK, 1.02).is_ok());
+        // Slight clock skew is tolerated: up to 50 ms ahead (docs/ros2.md, MAX_FUTURE_STAMP),
+        // probed 1 ms outside (rejected, the newest unchanged) then 1 ms inside (accepted).
+        let now = 1.02;
+        match f.accept(&js(&[0.001; 3], now + 0.051), &CLOCK, now) {
+            Err(Rejection::FutureStamp { ahead }) => {
+                assert!((ahead - 0.051).abs() < 1e-6, "{ahead}")
+            }
+            r => panic!("51 ms ahead: {r:?}"),
+        }
+        assert_eq!(f.newest().t, s.t);
+        let s = f.accept(&js(&[0.001; 3], now + 0.049), &CLOCK, now).unwrap();
+        assert!((s.t - (now + 0.049)).abs() < 1e-6);
+        assert_eq!(f.newest().t, s.t);
     }
 
     #[test]

@@ -276,11 +276,76 @@ mod tests {
             }
         }
         assert!(rx.try_recv().is_err(), "at rest: nothing more leaves");
-        // The arm comes back near the held command: commanding resumes from the held command.
-        let tk = t + 200.0 * T;
-        w.publish(sample(tk, [held + 0.01, 0.0]));
-        assert!(p.read_state(tk, &mut q, &mut qd));
+        // The arm comes back near the held command: commanding resumes from the held command
+        // once within half the tracking bound (0.025 rad), probed 1 mrad outside on either
+        // side, then 1 mrad inside.
+        let mut tk = t + 200.0 * T;
+        for off in [0.026, -0.026] {
+            w.publish(sample(tk, [held + off, 0.0]));
+            assert!(!p.read_state(tk, &mut q, &mut qd), "resumed {off} rad from the held command");
+            assert!(!p.send_command(tk, None));
+            assert!(rx.try_recv().is_err(), "at rest: nothing leaves");
+            tk += T;
+        }
+        assert_eq!(p.counters().resyncs.load(Ordering::Relaxed), 1);
+        w.publish(sample(tk, [held + 0.024, 0.0]));
+        assert!(p.read_state(tk, &mut q, &mut qd), "not resumed 0.024 rad from the held command");
         assert_eq!((q[0], qd[0]), (held, 0.0), "re-synced at the held command, at rest");
         assert_eq!(p.counters().resyncs.load(Ordering::Relaxed), 2);
+        assert_eq!(p.counters().tracking_faults.load(Ordering::Relaxed), 1);
+    }
+
+    #[test]
+    fn tracking_compares_the_command_in_force_at_the_stamp_and_max_age_bounds_freshness() {
+        let (mut p, mut w, rx) = port();
+        let (mut q, mut qd) = ([0.0; 2], [0.0; 2]);
+        // At 0.9 rad/s: 4.5 mrad a cycle, so the tracking bound (0.05 rad) lies 11 cycles apart
+        // and 40 cycles of commands span 0.18 rad.
+        const V: f64 = 0.9;
+        let at = |k: usize| k as f64 * T;
+        let x = |k: usize| V * T * (k + 1) as f64; // the command sent at cycle k
+        let mut first = sample(0.0, [0.0, 0.0]);
+        first.qd[0] = V;
+        w.publish(first);
+        assert!(p.read_state(0.0, &mut q, &mut qd));
+        let mut cycle = |p: &mut RosRobot, k: usize| {
+            assert!(!p.send_command(at(k), Some(&command([x(k), 0.0], [V, 0.0]))), "cycle {k}");
+            assert_eq!(rx.try_recv().unwrap().q[0], x(k), "cycle {k} passed unchanged");
+        };
+        for k in 0..40 {
+            // The arm a cycle behind: at the previous cycle's command, stamped then.
+            if k > 0 {
+                w.publish(sample(at(k - 1), [x(k - 1), 0.0]));
+            }
+            assert!(p.read_state(at(k), &mut q, &mut qd), "cycle {k}");
+            cycle(&mut p, k);
+        }
+        // A sample stamped 15 cycles back at that cycle's command is tracking: the newest
+        // command (x(39), 0.063 rad away) and the oldest kept (x(0), 0.11 rad away) are not the
+        // one in force. Between two sends, the earlier one is in force.
+        for stamp in [at(25), at(25) + 0.5 * T] {
+            w.publish(sample(stamp, [x(25), 0.0]));
+            assert!(p.read_state(at(40), &mut q, &mut qd), "stamped {stamp}: a tracking fault");
+        }
+        cycle(&mut p, 40);
+        // max_age (0.1 s): a sample 99 ms old is fresh, ...
+        let now = at(41);
+        w.publish(sample(now - 0.099, [x(21), 0.0]));
+        assert!(p.read_state(now, &mut q, &mut qd), "99 ms old: stale");
+        cycle(&mut p, 41);
+        // ... one 101 ms old is stale: the port brakes.
+        let now = at(42);
+        w.publish(sample(now - 0.101, [x(21), 0.0]));
+        assert!(!p.read_state(now, &mut q, &mut qd), "101 ms old: fresh");
+        assert_eq!(p.counters().stale_states.load(Ordering::Relaxed), 1);
+        assert_eq!(p.counters().tracking_faults.load(Ordering::Relaxed), 0);
+        p.send_command(now, None);
+        let b = rx.try_recv().unwrap().q[0];
+        assert!(b > x(41) && b - x(41) < V * T, "braking from x(41): step {}", b - x(41));
+        // The same stamp as before at a much older command's value (x(0)'s, 0.11 rad from the
+        // one in force): a tracking fault.
+        w.publish(sample(at(25), [x(0), 0.0]));
+        assert!(!p.read_state(at(43), &mut q, &mut qd), "0.11 rad off: no tracking fault");
+        assert_eq!(p.counters().tracking_faults.load(Ordering::Relaxed), 1);
     }
 }

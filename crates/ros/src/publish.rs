@@ -486,7 +486,16 @@ mod tests {
 
     #[test]
     fn markers_show_capsules_points_and_target() {
-        let (model, d) = diag();
+        let (model, mut d) = diag();
+        // Control points at distinct places, so that every coordinate of every point counts.
+        for i in 0..d.n_points {
+            let k = i as f64;
+            d.control_point[i] = NVector3::new(0.1 + 0.01 * k, -0.2 - 0.02 * k, 0.3 + 0.03 * k);
+        }
+        d.ee_position = NVector3::new(0.5, -0.1, 0.7);
+        let close = |p: &Point, v: &NVector3<f64>| {
+            (p.x - v.x).abs() < 1e-12 && (p.y - v.y).abs() < 1e-12 && (p.z - v.z).abs() < 1e-12
+        };
         let mut kin = KinematicsData::new(&model);
         let m = markers(
             &Header { frame_id: "world".into(), ..Header::default() },
@@ -500,11 +509,13 @@ mod tests {
         // Every capsule's end spheres lie where forward kinematics puts the shape.
         forward_kinematics(&model, &mut kin, &d.q[..model.dof()], &[0.0; 7]).unwrap();
         for i in 0..model.collision.len() {
-            let (a, _, r) = kin.collision_world(&model, i).segment();
+            let (a, b, r) = kin.collision_world(&model, i).segment();
             let ends = robot.iter().find(|m| m.id == 2 * i as i32 + 1).unwrap();
-            assert!(
-                (ends.points[0].x - a.x).abs() < 1e-12 && (ends.scale.x - 2.0 * r).abs() < 1e-12
-            );
+            assert_eq!(ends.points.len(), 2, "capsule {i}");
+            assert!(close(&ends.points[0], &a.coords), "capsule {i}: {:?} vs {a}", ends.points);
+            assert!(close(&ends.points[1], &b.coords), "capsule {i}: {:?} vs {b}", ends.points);
+            let s = ends.scale;
+            assert!([s.x, s.y, s.z].iter().all(|x| (x - 2.0 * r).abs() < 1e-12), "{s:?}");
         }
         // A cylinder's axis (its z after the orientation) runs from a to b.
         for cyl in robot.iter().filter(|m| m.r#type == Marker::CYLINDER) {
@@ -518,14 +529,25 @@ mod tests {
         }
         let cps = m.markers.iter().find(|m| m.ns == "control_points").unwrap();
         assert_eq!(cps.points.len(), d.n_points);
-        assert_eq!(cps.colors[0], risk_colour(0.8));
+        for (i, p) in cps.points.iter().enumerate() {
+            assert!(close(p, &d.control_point[i]), "control point {i}: {p:?}");
+        }
+        assert_eq!(cps.colors.len(), d.n_points);
+        for (i, c) in cps.colors.iter().enumerate() {
+            assert_eq!(*c, risk_colour(d.risk[i]), "control point {i}");
+        }
         assert!(cps.colors[0].r > cps.colors[1].r);
+        // One segment, from the only control point with a nearest point to that point.
         let near = m.markers.iter().find(|m| m.ns == "nearest").unwrap();
         assert_eq!(near.points.len(), 2);
+        assert!(close(&near.points[0], &d.control_point[0]), "{:?}", near.points);
+        assert!(close(&near.points[1], &NVector3::new(1.0, 0.0, 0.0)), "{:?}", near.points);
         let target = m.markers.iter().find(|m| m.ns == "target").unwrap();
         assert_eq!(target.pose.position, Point { x: 0.4, y: 0.1, z: 0.6 });
         let arrow = m.markers.iter().find(|m| m.ns == "repulsion").unwrap();
-        assert!((arrow.points[1].y - arrow.points[0].y - 0.1).abs() < 1e-12);
+        assert_eq!(arrow.points.len(), 2);
+        assert!(close(&arrow.points[0], &d.ee_position));
+        assert!(close(&arrow.points[1], &(d.ee_position + d.ee_repulsion)), "{:?}", arrow.points);
         assert_eq!(clearances(&d).data[1], 0.25);
         assert_eq!(clearances(&d).data.len(), d.n_points);
     }
