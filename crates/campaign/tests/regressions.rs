@@ -14,6 +14,7 @@ fn check(name: &str) {
     let e = evaluate(&scenario, 0.01).unwrap();
     let v = e.summary.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0), "{name}: bound violations");
+    assert_eq!(e.summary.guard_interventions, 0, "{name}: the port's guard braked");
     let robot: Vec<_> = e.events.iter().filter(|x| x.contact && x.cause == Cause::Robot).collect();
     assert!(
         robot.is_empty(),

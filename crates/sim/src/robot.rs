@@ -144,32 +144,97 @@ impl SimRobot {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    const T: f64 = 0.005;
+
+    fn lwr4() -> (RobotModel, SimRobot) {
+        let model = RobotModel::builtin("lwr4").unwrap();
+        let r = SimRobot::new(&model, &[0.0; 7], T).unwrap();
+        (model, r)
+    }
+
+    /// One command of joint `j` from the state `(q, v)`, the other joints at rest at 0.
+    fn one(r: &mut SimRobot, j: usize, q: f64, v: f64, c: f64) -> Violations {
+        let (mut qs, mut vs, mut cs) = ([0.0; 7], [0.0; 7], [0.0; 7]);
+        (qs[j], vs[j], cs[j]) = (q, v, c);
+        r.resync(&qs, &vs).unwrap();
+        r.command(&cs).unwrap()
+    }
 
     #[test]
-    fn every_kind_of_violation_is_counted_and_nothing_clipped() {
-        let model = RobotModel::builtin("lwr4").unwrap();
-        let t = 0.005;
-        let mut r = SimRobot::new(&model, &[0.0; 7], t).unwrap();
-        // A feasible ramp: acceleration 1 rad/s² on joint 0.
-        let mut q = 0.0;
-        let mut v = 0.0;
-        for _ in 0..100 {
-            v += 1.0 * t;
-            q += v * t;
-            let c = [q, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-            assert_eq!(r.command(&c).unwrap(), Violations::default());
+    fn each_bound_is_counted_on_both_sides_just_beyond_it_and_not_just_inside() {
+        let (model, mut r) = lwr4();
+        let j = 3;
+        let l = model.joints[j].limits;
+        let (vm, am) = (l.velocity, l.acceleration);
+        let kinds = |v: Violations| (v.position, v.velocity, v.acceleration);
+        for side in [1.0, -1.0] {
+            let edge = if side > 0.0 { l.upper } else { l.lower };
+            // Position: from 10 µrad inside the limit, to 0.1 mrad beyond it (slow and smooth).
+            assert_eq!(
+                kinds(one(&mut r, j, edge - side * 1e-5, 0.0, edge + side * 1e-4)),
+                (1, 0, 0)
+            );
+            assert_eq!(
+                kinds(one(&mut r, j, edge - side * 1e-5, 0.0, edge - side * 1e-4)),
+                (0, 0, 0)
+            );
+            // Velocity: moving at ±v_max, one step of (1 ± 10⁻³) v_max T (the acceleration
+            // that takes, 10⁻³ v_max / T, is within its bound).
+            for (f, count) in [(1.0 + 1e-3, 1), (1.0 - 1e-3, 0)] {
+                let c = side * f * vm * T;
+                assert_eq!(kinds(one(&mut r, j, 0.0, side * vm, c)), (0, count, 0), "{side} {f}");
+            }
+            // Acceleration: from rest, (1 ± 10⁻³) a_max T².
+            for (f, count) in [(1.0 + 1e-3, 1), (1.0 - 1e-3, 0)] {
+                let c = side * f * am * T * T;
+                assert_eq!(kinds(one(&mut r, j, 0.0, 0.0, c)), (0, 0, count), "{side} {f}");
+            }
         }
-        // A jump: velocity and acceleration violated, position kept as commanded.
-        let jump = [q + 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let now = r.command(&jump).unwrap();
-        assert_eq!((now.velocity, now.acceleration, now.position), (1, 1, 0));
-        assert_eq!(r.q()[0], q + 0.1);
-        // Past the position limit of joint 1 (±120°).
-        let mut c = [q + 0.1, 2.1, 0.0, 0.0, 0.0, 0.0, 0.0];
-        assert_eq!(r.command(&c).unwrap().position, 1);
+        // Nothing is clipped: the position is the command, also beyond the limit.
+        one(&mut r, j, l.upper, 0.0, l.upper + 1e-4);
+        assert_eq!(r.q()[j], l.upper + 1e-4);
+        let mut c = [0.0; 7];
         c[1] = f64::NAN;
         assert_eq!(r.command(&c), Err(RobotError::NotFinite));
         assert!(matches!(r.command(&[0.0; 3]), Err(RobotError::Length { .. })));
-        assert_eq!(r.violations().position, 1);
+    }
+
+    proptest! {
+        /// The counts over a random command sequence equal a brute-force count of the
+        /// definitions written out here: the limits, `(q_{k+1} − q_k)/T` and
+        /// `(q_{k+1} − 2q_k + q_{k−1})/T²` against the bounds. The steps are drawn away from
+        /// every bound by 10⁻³ of it, so that the check's rounding tolerance plays no part.
+        #[test]
+        fn the_counts_are_the_definitions_counted_by_brute_force(
+            steps in prop::collection::vec(prop::collection::vec(-1.6f64..1.6, 7), 1..200),
+        ) {
+            let (model, mut r) = lwr4();
+            let mut history = vec![[0.0f64; 7], [0.0f64; 7]];
+            let mut expected = Violations::default();
+            for accel in &steps {
+                let (q1, q0) = (history[history.len() - 1], history[history.len() - 2]);
+                let mut c = [0.0; 7];
+                for j in 0..7 {
+                    let l = model.joints[j].limits;
+                    // A random acceleration up to 1.6 a_max, then the same joint pulled back
+                    // toward 0 when it runs far (so that all three kinds occur).
+                    let a = accel[j] * l.acceleration - 20.0 * q1[j];
+                    c[j] = 2.0 * q1[j] - q0[j] + a * T * T;
+                    let v = (c[j] - q1[j]) / T;
+                    let acc = (c[j] - 2.0 * q1[j] + q0[j]) / (T * T);
+                    let near = |x: f64, b: f64| (x.abs() / b - 1.0).abs() < 1e-3;
+                    prop_assume!(!near(v, l.velocity) && !near(acc, l.acceleration));
+                    prop_assume!(!near(c[j], l.upper) && !near(c[j], l.lower));
+                    expected.position += u64::from(c[j] > l.upper || c[j] < l.lower);
+                    expected.velocity += u64::from(v.abs() > l.velocity);
+                    expected.acceleration += u64::from(acc.abs() > l.acceleration);
+                }
+                r.command(&c).unwrap();
+                history.push(c);
+            }
+            prop_assert_eq!(r.violations(), expected);
+        }
     }
 }

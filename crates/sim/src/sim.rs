@@ -427,6 +427,11 @@ impl Simulation {
                 got: q.len().min(qd.len()),
             }));
         }
+        // A state that is not finite is refused before anything else: the comparison below
+        // is false for a NaN, which would pass it on unchecked.
+        if !q.iter().chain(qd).all(|x| x.is_finite()) {
+            return Err(SimError::Robot(crate::robot::RobotError::NotFinite));
+        }
         // A re-sync of the link moves the commanded state to the measured one: the bound
         // checks continue from there (they check the controller's commands, not the jump).
         if q.iter().zip(self.robot.q()).any(|(a, b)| (a - b).abs() > 1e-12) {
@@ -700,7 +705,9 @@ fn visible(camera: &tandem_depth::Camera, frame: &FrameJob, p: &Vector3<f64>) ->
 mod tests {
     use super::*;
     use crate::camera::SimCamera;
+    use std::sync::atomic::Ordering;
     use tandem_control::perception::SelfRemoval;
+    use tandem_sns::JointBounds;
 
     /// A frame the simulator delivers is the one `tandem ros` makes of the same raw frame:
     /// rendered again (same scene, seed, noise table and static scene as the render thread's),
@@ -729,5 +736,37 @@ mod tests {
         assert_eq!(raw, frame.image);
         // The robot was in view: the cleaning removed readings.
         assert!(raw.valid_count() + 1000 < before, "{} of {before}", raw.valid_count());
+    }
+
+    /// The guard between the controller and the simulated robot is counted: with a port whose
+    /// bounds are a quarter of the controller's, the controller's commands break them, the
+    /// guard brakes, and every braked cycle is a guard intervention in the record, a
+    /// `GUARD_BRAKED` row and a count of the port's own counters; the robot's bound counter
+    /// sees only what the guard let out (none).
+    #[test]
+    fn a_command_the_port_brakes_is_counted_as_a_guard_intervention() {
+        let scenario = Scenario::resolve("experiment-1").unwrap();
+        let options = RunOptions { duration_s: Some(3.0), ..RunOptions::default() };
+        let mut sim = Simulation::new(&scenario, &options).unwrap();
+        let tight: Vec<JointBounds> = sim
+            .controller
+            .joint_limits()
+            .iter()
+            .map(|b| JointBounds { v_max: b.v_max / 4.0, a_max: b.a_max / 4.0, ..*b })
+            .collect();
+        let period = sim.controller.params().period;
+        sim.port = CommandStream::new(&tight, period).unwrap();
+        let n = sim.world.model.dof();
+        sim.port.sync(sim.robot.q(), &vec![0.0; n]).unwrap();
+        while sim.step().unwrap() {}
+        let counted = sim.port.counters().guard_interventions.load(Ordering::Relaxed);
+        let record = sim.finish();
+        let braked =
+            record.rows.iter().filter(|r| r.diag.status.contains(StepStatus::GUARD_BRAKED)).count()
+                as u64;
+        assert!(record.guard_interventions > 10, "{}", record.guard_interventions);
+        assert_eq!(record.guard_interventions, braked);
+        assert_eq!(record.guard_interventions, counted);
+        assert_eq!(record.violations, crate::robot::Violations::default());
     }
 }

@@ -42,6 +42,9 @@ fn experiment_1_settles_below_2_mm_without_bound_violations() {
     assert_eq!(record.rows.len(), 15_000);
     let v = s.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0));
+    // The robot is fed what the port's guard let out: the controller's own commands kept
+    // every bound when the guard never had to brake.
+    assert_eq!(s.guard_interventions, 0);
     let settled = s.position_error.settled_m.expect("experiment 1 has a still phase of ≥ 15 s");
     assert!(settled < 0.002, "settled error {settled} m");
     // Nothing ever touches the robot (ground truth).
@@ -182,6 +185,9 @@ fn experiment_2_keeps_every_phase_of_its_script() {
     assert_eq!(record.rows.len(), 36_000);
     let v = s.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0));
+    // The robot is fed what the port's guard let out: the controller's own commands kept
+    // every bound when the guard never had to brake.
+    assert_eq!(s.guard_interventions, 0);
     assert!(s.min_clearance_m.human.unwrap() > 0.0, "{:?}", s.min_clearance_m);
     // Follow with the hand intrusion at 9.2-11.4 s.
     // (From the first head sample on: the very first cycle, before any, is a monitored stop.)
@@ -281,8 +287,12 @@ fn faults_are_survived_with_the_documented_reactions() {
     eprintln!("faults: {}", serde_json::to_string(&s).unwrap());
     let v = s.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0));
-    let any = |t0: f64, t1: f64, bit: StepStatus| {
-        window(&record, t0, t1).any(|r| r.diag.status.contains(bit))
+    // The robot is fed what the port's guard let out: the controller's own commands kept
+    // every bound when the guard never had to brake.
+    assert_eq!(s.guard_interventions, 0);
+    // Any of the bits of `bits` in some cycle of the window (`contains` would need them all).
+    let any = |t0: f64, t1: f64, bits: StepStatus| {
+        window(&record, t0, t1).any(|r| r.diag.status.bits() & bits.bits() != 0)
     };
     // Tracker dropout 5-7.5 s: holding, then lost (grace 1 s) → stop.
     assert!(any(5.05, 6.0, StepStatus::HEAD_HOLDING));
@@ -298,10 +308,43 @@ fn faults_are_survived_with_the_documented_reactions() {
     assert!(any(14.2, 15.1, StepStatus::DEPTH_STALE));
     assert!(any(18.05, 18.6, StepStatus::DEPTH_REJECTED));
     assert!(!any(1.0, 4.9, StepStatus::DEPTH_STALE | StepStatus::HEAD_HOLDING));
-    // And the run continues: after the last fault, depth is fresh again and the robot follows.
-    let faulty = StepStatus::DEPTH_STALE | StepStatus::DEPTH_REJECTED | StepStatus::HEAD_LOST;
+    // The monitored stop is a stop: from the first stale cycle the arm brakes at its
+    // acceleration bounds and is at rest once the slowest joint could have stopped.
+    let stale = window(&record, 14.0, 15.1)
+        .find(|r| r.diag.status.contains(StepStatus::DEPTH_STALE))
+        .expect("the frozen camera is detected");
+    let lwr4 = tandem_model::RobotModel::builtin("lwr4").unwrap();
+    let brake = (0..7)
+        .map(|j| stale.diag.qd[j].abs() / lwr4.joints[j].limits.acceleration)
+        .fold(0.0, f64::max);
+    let rest_from = stale.diag.t + brake + 0.02;
+    assert!(rest_from < 14.9, "braking takes until {rest_from} s");
+    for r in window(&record, rest_from, 15.0) {
+        assert!(
+            r.diag.qd[..7].iter().all(|v| v.abs() < 1e-3),
+            "moving at {} s: {:?}",
+            r.diag.t,
+            r.diag.qd
+        );
+    }
+    // And the run continues: after the last fault, depth is fresh again, the head is tracked
+    // and the robot follows the operator (it moves).
+    let faulty = StepStatus::DEPTH_STALE
+        | StepStatus::DEPTH_REJECTED
+        | StepStatus::HEAD_LOST
+        | StepStatus::HEAD_HOLDING;
     assert!(!any(20.0, 28.0, faulty));
     assert!(window(&record, 20.0, 28.0).all(|r| r.diag.mode == Mode::Follow));
+    // The operator steps 0.2 m back between 20 and 24 s: the tool goes with the target.
+    let at = |t: f64| window(&record, t, t + 0.01).next().unwrap().diag;
+    let (before, after) = (at(20.0), at(27.9));
+    let moved = (after.ee_position - before.ee_position).norm();
+    let target_moved = (after.target - before.target).norm();
+    assert!(
+        moved > 0.8 * target_moved && target_moved > 0.1,
+        "tool {moved} m, target {target_moved} m"
+    );
+    assert!(after.position_error.norm() < 0.02, "error {} m", after.position_error.norm());
 }
 
 fn run_edge_case(name: &str) -> Record {
@@ -309,6 +352,7 @@ fn run_edge_case(name: &str) -> Record {
     eprintln!("{name}: {}", serde_json::to_string(&s).unwrap());
     let v = s.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0), "{name}");
+    assert_eq!(s.guard_interventions, 0, "{name}: the port's guard braked");
     record
 }
 

@@ -105,9 +105,20 @@ fn an_external_robot_state_of_the_wrong_size_or_not_finite_is_refused() {
     let scenario = Scenario::resolve("experiment-1").unwrap();
     let mut sim = Simulation::new(&scenario, &options(1.0)).unwrap();
     assert!(matches!(sim.step_measured(&[0.0; 6], &[0.0; 6]), Err(SimError::Robot(_))));
-    let mut q = [0.0; 7];
+    // At the robot's own state (no re-sync), a NaN in one position or one velocity.
+    let q0: Vec<f64> = scenario.robot.q0_deg.iter().map(|d| d.to_radians()).collect();
+    let not_finite = |r: Result<_, SimError>| {
+        matches!(r, Err(SimError::Robot(tandem_sim::robot::RobotError::NotFinite)))
+    };
+    let mut q = q0.clone();
     q[2] = f64::NAN;
-    assert!(matches!(sim.step_measured(&q, &[0.0; 7]), Err(SimError::Robot(_))));
+    assert!(not_finite(sim.step_measured(&q, &[0.0; 7])));
+    let mut qd = [0.0; 7];
+    qd[4] = f64::NAN;
+    assert!(not_finite(sim.step_measured(&q0, &qd)));
+    qd[4] = f64::INFINITY;
+    assert!(not_finite(sim.step_measured(&q0, &qd)));
     assert_eq!(sim.time(), 0.0, "no cycle was run");
-    assert!(sim.step_measured(&[0.0, -0.3, 0.0, 1.5, 0.0, -0.7, 0.0], &[0.0; 7]).is_ok());
+    assert!(sim.step_measured(&q0, &[0.0; 7]).unwrap().is_some());
+    assert!(sim.time() > 0.0);
 }

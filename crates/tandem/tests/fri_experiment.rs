@@ -118,6 +118,9 @@ fn miss_tolerance(cycles: f64) -> u64 {
     (share * cycles).floor() as u64
 }
 
+/// The KRC's start (`--q0-deg`), the scenario's `q0_deg`.
+const Q0_DEG: [f64; 7] = [0.0, -20.0, 0.0, 90.0, 0.0, -40.0, 0.0];
+
 fn check(o: &Outcome, cycle_ms: u32, duration_s: f64) {
     let link = |k: &str| o.link[k].as_u64().unwrap_or_else(|| panic!("{k} in {}", o.link));
     let krc = |k: &str| report_value(&o.krc, k).parse::<f64>().unwrap();
@@ -147,9 +150,31 @@ fn check(o: &Outcome, cycle_ms: u32, duration_s: f64) {
     // (same two cores) as long, and is the machine's, not the link's.
     let allowed = miss_tolerance(krc("cycles")) + krc("wakes_a_cycle_late") as u64;
     assert!(krc("late_answers") as u64 <= allowed, "{}", o.krc);
-    // The controller followed the operator: the end-effector approached the target.
-    let e = o.summary["position_error"]["max_unobstructed_m"].as_f64().unwrap();
-    assert!(e.is_finite() && e < 0.5, "position error {e}");
+    // The controller drove the arm: the KRC's joints left the start...
+    let q_end: Vec<f64> = report_value(&o.krc, "final_q_rad")
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(',')
+        .map(|x| x.trim().parse().unwrap())
+        .collect();
+    let moved =
+        q_end.iter().zip(Q0_DEG).map(|(q, d)| (q - d.to_radians()).abs()).fold(0.0, f64::max);
+    assert!(moved > 0.05, "the arm did not move: {q_end:?}");
+    // ...and followed the operator as the same scenario does in process (the wire's f32
+    // positions and the link's timing aside): the position error's RMS over the
+    // unobstructed, reachable cycles within 20 % + 5 mm of the in-process run's.
+    let rms = |s: &serde_json::Value| s["position_error"]["rms_unobstructed_m"].as_f64();
+    let linked = rms(&o.summary).filter(|e| e.is_finite()).expect("unobstructed cycles");
+    let scenario = tandem_sim::Scenario::resolve("experiment-1").unwrap();
+    let options = tandem_sim::RunOptions { duration_s: Some(duration_s), ..Default::default() };
+    let mut sim = tandem_sim::Simulation::new(&scenario, &options).unwrap();
+    sim.set_period(cycle_ms as f64 / 1000.0).unwrap();
+    while sim.step().unwrap() {}
+    let reference = tandem_sim::Summary::of(&sim.finish());
+    let in_process = reference.position_error.rms_unobstructed_m;
+    assert!(
+        (linked - in_process).abs() <= 0.2 * in_process + 0.005,
+        "linked {linked} m, in process {in_process} m"
+    );
 }
 
 #[test]
