@@ -123,6 +123,18 @@ fn the_page_shows_the_fri_link_live_and_its_commands_reach_the_krc() {
     assert!(report.contains("limit_violations: 0"), "{report}");
     assert!(report.contains("command_bound_violations: 0"), "{report}");
     assert!(report.contains("max_monitor_motion_rad: 0e0"), "{report}");
+    // The commands moved the KRC's arm away from its start.
+    let q_end: Vec<f64> = report
+        .lines()
+        .find_map(|l| l.strip_prefix("final_q_rad: "))
+        .expect("final_q_rad in the report")
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(',')
+        .map(|x| x.trim().parse().unwrap())
+        .collect();
+    let q0 = [0.0f64, -20.0, 0.0, 90.0, 0.0, -40.0, 0.0].map(f64::to_radians);
+    let moved = q_end.iter().zip(q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(moved > 0.05, "the KRC's arm did not move: {q_end:?}");
     let _ = serve.kill();
     let _ = serve.wait();
     let _ = std::fs::remove_dir_all(&root);

@@ -71,11 +71,15 @@ fn solves_a_problem_file() {
     // Fits: J dq = dx exactly, scale 1.
     let (status, dq, scales) = solution("fits");
     assert_eq!(status, "ok");
+    // The minimum-norm command of J = [1 1 0], ẍ = 1 is [½ ½ 0].
     assert!((dq[0] + dq[1] - 1.0).abs() < 1e-12 && scales == [1.0]);
+    assert!(dq.iter().zip([0.5, 0.5, 0.0]).all(|(a, b)| (a - b).abs() < 1e-12), "{dq:?}");
     // Scaled: |dq_i| ≤ 1 allows J dq = 2 at most: scale 0.5, direction kept.
     let (status, dq, scales) = solution("scaled");
     assert_eq!(status, "ok");
     assert!((scales[0] - 0.5).abs() < 1e-12 && (dq[0] + dq[1] - 2.0).abs() < 1e-12);
+    // The only command reaching it inside the box: both joints at their bound.
+    assert!(dq.iter().all(|v| (v - 1.0).abs() < 1e-12), "{dq:?}");
     // NaN: bad_input, the rest still solved.
     let (status, _, _) = solution("broken");
     assert_eq!(status, "bad_input");
