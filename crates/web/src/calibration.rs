@@ -161,6 +161,20 @@ mod tests {
             Calibration::fit(&[p(0.0), p(0.5), p(1.0)]),
             Err(CalibrationError::Degenerate(_))
         ));
+        // The spread bound (0.05 m), probed on both sides: four touches at (±0.5, 0) and
+        // (0, ±b) spread b/√2 across their line.
+        let cross = |spread: f64| {
+            let b = spread * std::f64::consts::SQRT_2;
+            let t = Vector3::new(0.1, 0.2, 0.3);
+            [[0.5, 0.0], [-0.5, 0.0], [0.0, b], [0.0, -b]]
+                .map(|[x, y]| (Vector3::new(x, y, 0.0), Vector3::new(x, y, 0.0) + t))
+        };
+        match Calibration::fit(&cross(0.049)) {
+            Err(CalibrationError::Degenerate(s)) => assert!((s - 0.049).abs() < 1e-9, "{s}"),
+            r => panic!("a spread of 0.049 m: {r:?}"),
+        }
+        let (cal, rms) = Calibration::fit(&cross(0.051)).unwrap();
+        assert!(rms < 1e-9 && (cal.translation - Vector3::new(0.1, 0.2, 0.3)).norm() < 1e-9);
         // Three touches of one still tool tip from points 0.5 m apart: the robot's side is
         // degenerate.
         let still = |x: f64, y: f64| (Vector3::new(x, y, 0.0), Vector3::new(0.1, 0.2, 0.3));
@@ -202,15 +216,31 @@ mod tests {
                     (x, truth.to_world(&x) + Vector3::from(*e))
                 })
                 .collect();
+            // The spread as documented (the second singular value of the centred reference
+            // points, / √n), computed here by an SVD of the points themselves. The robot's
+            // side differs from it by the noise only: by at most √3 mm.
+            let n = pairs.len();
+            let c = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n as f64;
+            let centred = nalgebra::DMatrix::from_fn(n, 3, |i, j| pairs[i].0[j] - c[j]);
+            let mut sv: Vec<f64> = centred.svd(false, false).singular_values.iter().copied().collect();
+            sv.sort_by(|a, b| b.total_cmp(a));
+            let spread = sv[1] / (n as f64).sqrt();
+            let slack = 2e-3;
             match Calibration::fit(&pairs) {
                 Ok((cal, rms)) => {
+                    prop_assert!(spread > 0.05 - slack, "fitted a spread of {spread}");
                     prop_assert!(rms < 2e-3, "rms {rms}");
                     prop_assert!((cal.rotation.determinant() - 1.0).abs() < 1e-9);
                     for (x, w) in &pairs {
                         prop_assert!((cal.to_world(x) - w).norm() < 4e-3);
                     }
                 }
-                Err(CalibrationError::Degenerate(s)) => prop_assert!(s < MIN_SPREAD_M),
+                Err(CalibrationError::Degenerate(s)) => {
+                    // Refused only when the points really are nearly on a line (0.05 m, the
+                    // documented bound), and the spread reported is theirs.
+                    prop_assert!(spread < 0.05 + slack, "refused a spread of {spread} ({s})");
+                    prop_assert!((s - spread).abs() < slack, "reported {s}, the points' {spread}");
+                }
                 Err(e) => prop_assert!(false, "{e}"),
             }
         }

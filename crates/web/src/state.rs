@@ -384,13 +384,19 @@ mod tests {
             Vector3::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap())
         };
         let c = vec(&v["sphere"]["center"]);
-        for p in circle {
+        // This pose's circle lies inside the sphere, so no sample is pulled onto it: every one
+        // is at radius r from the centre, in the plane orthogonal to the line of sight.
+        let z = diag.head_raw.unwrap().1.normalize();
+        for (k, p) in circle.iter().enumerate() {
             let p = vec(p);
-            let inside = (p - c).norm() <= params.sphere_radius + 1e-9;
-            assert!(inside);
-            if ((p - c).norm() - params.sphere_radius).abs() > 1e-6 {
-                assert!(((p - centre).norm() - params.circle_radius).abs() < 1e-9);
-            }
+            assert!((p - c).norm() < params.sphere_radius - 1e-3, "sample {k} near the sphere");
+            assert!(((p - centre).norm() - params.circle_radius).abs() < 1e-9, "sample {k}");
+            assert!((p - centre).dot(&z).abs() < 1e-9, "sample {k} off the plane");
+        }
+        // The samples go once around: the first and last coincide, the others are distinct.
+        assert!((vec(&circle[0]) - vec(&circle[CIRCLE_SAMPLES])).norm() < 1e-9);
+        for k in 1..CIRCLE_SAMPLES {
+            assert!((vec(&circle[k]) - vec(&circle[k - 1])).norm() > 1e-3, "sample {k}");
         }
         // No depth: clearances are null, never a non-JSON number.
         assert!(v["d_min"][0].is_null());

@@ -490,6 +490,189 @@ fn calibration_points_fit_the_headset_transform() {
     state_where(&mut ws, 3.0, |s| s["calibration"]["points"] == 0);
 }
 
+/// A session whose robot is whatever the test says: its tool tip (`ee_position`) is set by the
+/// test, its clock is the wall clock since it was made, and it keeps every head sample the
+/// driver hands it (what a controller would get).
+struct Scripted {
+    model: tandem_model::RobotModel,
+    started: Instant,
+    ee: std::sync::Arc<std::sync::Mutex<nalgebra::Vector3<f64>>>,
+    heads: std::sync::Arc<std::sync::Mutex<Vec<tandem_control::HeadSample>>>,
+}
+
+type Shared<T> = std::sync::Arc<std::sync::Mutex<T>>;
+
+fn scripted() -> (Scripted, Shared<nalgebra::Vector3<f64>>, Shared<Vec<tandem_control::HeadSample>>)
+{
+    let s = Scripted {
+        model: tandem_model::RobotModel::builtin("lwr4").unwrap(),
+        started: Instant::now(),
+        ee: Default::default(),
+        heads: Default::default(),
+    };
+    let (ee, heads) = (s.ee.clone(), s.heads.clone());
+    (s, ee, heads)
+}
+
+impl tandem_web::Session for Scripted {
+    fn kind(&self) -> &'static str {
+        "simulation"
+    }
+    fn model(&self) -> &tandem_model::RobotModel {
+        &self.model
+    }
+    fn params(&self) -> tandem_control::ControllerParams {
+        tandem_control::ControllerParams::default()
+    }
+    fn now(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+    fn advance(&mut self, _dt: f64) -> Result<(), tandem_web::SessionError> {
+        Ok(())
+    }
+    fn apply(
+        &mut self,
+        mode: Option<tandem_control::Mode>,
+        theta_d_deg: Option<f64>,
+    ) -> Result<tandem_web::protocol::Applied, tandem_web::SessionError> {
+        Ok(tandem_web::protocol::Applied {
+            mode: mode.unwrap_or(tandem_control::Mode::Follow),
+            theta_d_deg: theta_d_deg.unwrap_or(5.0),
+        })
+    }
+    fn set_head(&mut self, head: Option<tandem_control::HeadSample>) {
+        if let Some(h) = head {
+            self.heads.lock().unwrap().push(h);
+        }
+    }
+    fn diagnostics(&mut self) -> tandem_control::Diagnostics {
+        tandem_control::Diagnostics {
+            n: self.model.dof(),
+            ee_position: *self.ee.lock().unwrap(),
+            ..Default::default()
+        }
+    }
+    fn view(&mut self, _out: &mut tandem_web::View) {}
+    fn default_calibration(&self) -> tandem_web::Calibration {
+        tandem_web::Calibration::standing_at(nalgebra::Vector3::new(1.35, 0.0, -0.8))
+    }
+}
+
+/// The first head sample the session got after `skip` of them, within 3 s.
+fn head_after(
+    heads: &Shared<Vec<tandem_control::HeadSample>>,
+    skip: usize,
+) -> Vec<tandem_control::HeadSample> {
+    let t0 = Instant::now();
+    loop {
+        let h = heads.lock().unwrap().clone();
+        if h.len() > skip {
+            return h;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(3), "no head sample after {skip}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn a_fitted_calibration_maps_the_following_head_poses() {
+    use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+    let (session, ee, heads) = scripted();
+    let server = start_with("127.0.0.1:0", Box::new(session));
+    let mut ws = greeted(server.local_addr());
+    // The transform to find: 0.7 rad about (1, 2, 3), then t.
+    let axis = nalgebra::Unit::new_normalize(Vector3::new(1.0, 2.0, 3.0));
+    let r = *Rotation3::from_axis_angle(&axis, 0.7).matrix();
+    let t = Vector3::new(0.4, -0.3, 1.1);
+    // Four touches, not on one plane: the robot's tool tip is at R p + t for each.
+    let touches = [[0.0, 1.0, 0.0], [0.5, 1.0, 0.0], [0.0, 1.5, 0.0], [0.0, 1.0, -0.5]];
+    for (k, p) in touches.iter().enumerate() {
+        *ee.lock().unwrap() = r * Vector3::from(*p) + t;
+        send(&mut ws, json!({"type": "calibration_point", "position": p}));
+        let a = reply(&mut ws);
+        assert_eq!(
+            (a["type"].as_str(), a["points"].as_u64()),
+            (Some("calibration_ack"), Some(k as u64 + 1)),
+            "{a}"
+        );
+        if k < 2 {
+            assert!(a["rms_m"].is_null(), "{a}");
+        } else {
+            assert!(a["rms_m"].as_f64().unwrap() < 1e-9, "an exact fit: {a}");
+        }
+    }
+    // The state shows the fitted transform.
+    let s = state_where(&mut ws, 3.0, |s| s["calibration"]["points"] == 4);
+    let cal = &s["calibration"];
+    for k in 0..9 {
+        let got = cal["rotation"][k].as_f64().unwrap();
+        assert!((got - r[(k / 3, k % 3)]).abs() < 1e-9, "R[{k}]: {cal}");
+    }
+    for k in 0..3 {
+        assert!((cal["translation"][k].as_f64().unwrap() - t[k]).abs() < 1e-9, "t: {cal}");
+    }
+    assert!(cal["rms_m"].as_f64().unwrap() < 1e-9, "{cal}");
+    // A head pose now reaches the controller through the fitted transform: p_s = R p + t,
+    // R_s = R R_view diag(1, −1, −1).
+    let before = heads.lock().unwrap().len();
+    let (p, q) = ([0.2, 1.6, -0.3], yaw(0.3));
+    send(&mut ws, json!({"type": "head", "t_ms": 1000.0, "position": p, "orientation": q}));
+    let h = *head_after(&heads, before).last().unwrap();
+    let expected = r * Vector3::from(p) + t;
+    assert!((h.position - expected).norm() < 1e-9, "{} vs {expected}", h.position);
+    let r_view = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+    let flip = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
+    let r_s = r * r_view.to_rotation_matrix().matrix() * flip;
+    assert!((h.rotation - r_s).norm() < 1e-9, "{} vs {r_s}", h.rotation);
+    assert!(h.valid);
+    // A reset brings the default back: the same pose maps through it.
+    send(&mut ws, json!({"type": "calibration_reset"}));
+    state_where(&mut ws, 3.0, |s| s["calibration"]["points"] == 0);
+    let before = heads.lock().unwrap().len();
+    send(&mut ws, json!({"type": "head", "t_ms": 1020.0, "position": p, "orientation": q}));
+    let h = *head_after(&heads, before).last().unwrap();
+    let default = tandem_web::Calibration::standing_at(Vector3::new(1.35, 0.0, -0.8));
+    assert!((h.position - default.to_world(&Vector3::from(p))).norm() < 1e-9, "{}", h.position);
+}
+
+#[test]
+fn head_stamps_keep_the_earliest_clock_offset_so_a_delayed_burst_keeps_its_own_times() {
+    let (session, _, heads) = scripted();
+    let server = start_with("127.0.0.1:0", Box::new(session));
+    let mut ws = greeted(server.local_addr());
+    // Each pose carries its own page time in its position (x = t_ms µm; the default
+    // calibration puts the reference x on W's y), so that every sample the session gets
+    // tells which pose it was: its stamp minus its page time is the clock offset used.
+    let pose = |t_ms: f64| json!({"type": "head", "t_ms": t_ms, "position": [t_ms * 1e-6, 1.6, 0.0], "orientation": [0, 0, 0, 1]});
+    let offset = |h: &tandem_control::HeadSample| h.t - h.position.y * 1e3;
+    // A steady stream at 50 Hz fixes the page clock's offset (its earliest arrival).
+    let mut t_ms = 5000.0;
+    for _ in 0..10 {
+        t_ms += 20.0;
+        send(&mut ws, pose(t_ms));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The network stalls 300 ms, then five poses measured 20 ms apart arrive at once: each is
+    // stamped when it was measured (the earliest offset kept), not when it arrived (which
+    // would add 0.2–0.3 s).
+    std::thread::sleep(Duration::from_millis(300));
+    let steady = head_after(&heads, 0);
+    let kept = steady.iter().map(offset).fold(f64::INFINITY, f64::min);
+    let before = heads.lock().unwrap().len();
+    for _ in 0..5 {
+        t_ms += 20.0;
+        send(&mut ws, pose(t_ms));
+    }
+    // The driver takes the newest pose at each tick: at least the burst's last one arrives.
+    let burst = head_after(&heads, before);
+    let last = burst.last().unwrap();
+    assert!((last.position.y * 1e6 - t_ms).abs() < 1e-6, "the burst's last pose: {last:?}");
+    for h in &burst[before..] {
+        let o = offset(h);
+        assert!((o - kept).abs() < 0.02, "offset {o:.4} s, the stream's {kept:.4} s: {h:?}");
+    }
+}
+
 /// The non-loopback rule: the test re-runs itself in a new user and network namespace
 /// (nothing leaves it), binds 192.0.2.10 (a documentation address on the namespace's own
 /// loopback device) and checks that without the token a page is view-only.
