@@ -154,3 +154,40 @@ fn the_recomputed_ground_truth_is_the_simulators() {
         assert_eq!(truth.at(&row.diag.q[..n], row.diag.t), rec.gt_row(k), "cycle {k}");
     }
 }
+
+/// The ground truth against an elementary computation: a sphere of radius 0.05 m placed
+/// 0.35 m above the far link's midpoint; its clearance is the distance
+/// from its centre to the nearest capsule axis (a sphere's: its centre), less both radii, over
+/// every moving shape.
+#[test]
+fn a_spheres_clearance_is_its_distance_to_the_nearest_capsule_axis_less_the_radii() {
+    let probe = scenario("");
+    let world = World::new(&probe).unwrap();
+    let q = q0();
+    let model = &world.model;
+    let mut kin = KinematicsData::new(model);
+    forward_kinematics(model, &mut kin, &q, &vec![0.0; q.len()]).unwrap();
+    let c = far_link_point(&world, &q);
+    // Straight up from the link's midpoint.
+    let centre = nalgebra::Point3::new(c[0], c[1], c[2] + 0.35);
+    let s = scenario(&format!(
+        "[[obstacle]]\nname = \"ball\"\nsphere = {{ center = [{}, {}, {}], radius = 0.05 }}\n",
+        centre.x, centre.y, centre.z
+    ));
+    let world = World::new(&s).unwrap();
+    let expected = world
+        .moving_shapes
+        .iter()
+        .map(|&i| {
+            let (a, b, r) = kin.collision_world(model, i).segment();
+            let ab = b - a;
+            let l2 = ab.norm_squared();
+            let t = if l2 > 0.0 { ((centre - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            (centre - (a + ab * t)).norm() - r - 0.05
+        })
+        .fold(f64::INFINITY, f64::min);
+    let mut truth = GroundTruth::new(&world);
+    let gt = truth.at(&q, 0.0);
+    assert!(expected > 0.0 && expected < 0.35, "{expected}");
+    assert!((gt[1] - expected).abs() < 1e-12, "ground truth {} m, elementary {expected} m", gt[1]);
+}
