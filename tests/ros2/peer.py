@@ -172,6 +172,7 @@ class Peer:
         self.qd = [0.0] * 7
         self.head = None  # (position, rotation) or None: silent
         self.head_changes = []  # publication time of the first sample of each new head pose
+        self.head_last_stamp = None  # header stamp (s) of the last head pose published
         self._head_sent = None
         self.depth_mm = None  # np.uint16 array HxW or None: no camera
         self.depth2_mm = None  # the second camera's frames (or None)
@@ -260,6 +261,8 @@ class Peer:
         if head is not None:
             msg = self.head_msg(*head)
             self.head_pub.publish(msg)
+            with self.lock:
+                self.head_last_stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             if head is not self._head_sent:
                 self._head_sent = head
                 with self.lock:

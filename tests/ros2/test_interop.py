@@ -6,6 +6,7 @@ import math
 import os
 import subprocess
 import time
+import tomllib
 
 import numpy as np
 
@@ -34,13 +35,42 @@ def wait_status(peer, predicate, timeout, what):
     peer.wait_for(check, timeout, what)
 
 
+def stamp_s(header):
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def controller_history(peer):
+    """(stamp, values) of the controller status of every diagnostics message received, in
+    order: the stamp is the controller cycle's (ROS time)."""
+    with peer.lock:
+        arrays = [m for _, m in peer.diagnostics]
+    return [
+        (stamp_s(arr.header), {kv.key: kv.value for kv in st.values})
+        for arr in arrays
+        for st in arr.status
+        if st.name == CONTROLLER
+    ]
+
+
+def control_point_radius(name):
+    """A control point's radius in the robot description the node runs (lwr4)."""
+    with open(REPO / "crates" / "model" / "robots" / "lwr4" / "lwr4.toml", "rb") as f:
+        points = tomllib.load(f)["control_point"]
+    return next(p["radius"] for p in points if p["name"] == name)
+
+
 def test_commands_come_back_and_follow_the_head(start):
     tandem, peer = start(camera=True)
     peer.set_depth(wall_mm(3.5))
     peer.set_head(HEAD)
     peer.wait_for(lambda: len(peer.commands) > 20, 20, "joint commands")
     wait_status(peer, lambda c: c["head_status"] == "tracking", 5, "tracking")
-    start_error = float(values(peer, CONTROLLER)["position_error_norm"])
+    # The arm's error when tracking began (the first such status): |target − ee| of that cycle,
+    # a quarter metre from the start posture Q0 to the follow target.
+    c0 = next(c for _, c in controller_history(peer) if c["head_status"] == "tracking")
+    start_error = float(c0["position_error_norm"])
+    assert abs(start_error - np.linalg.norm(vec(c0["target"]) - vec(c0["ee_position"]))) < 1e-9, c0
+    assert start_error > 0.2, c0
     # Move the head sideways: the target follows it, and the end-effector follows the target.
     moved = (HEAD[0], HEAD[1] + 0.15, HEAD[2])
     target_0 = vec(values(peer, CONTROLLER)["target"])
@@ -54,7 +84,8 @@ def test_commands_come_back_and_follow_the_head(start):
     ee_1, target = vec(c["ee_position"]), vec(c["target"])
     assert np.linalg.norm(target - ee_1) < np.linalg.norm(target - ee_0) - 0.03
     assert c["mode"] == "follow" and c["status"] == "0", c
-    assert start_error > 0
+    # The arm has closed most of its error, although the target moved 15 cm meanwhile.
+    assert float(c["position_error_norm"]) < start_error - 0.15, (start_error, c["position_error_norm"])
     # Both command forms carry the same joint positions, in the configured joint names.
     with peer.lock:
         t_cmd, data = peer.commands[-1]
@@ -104,8 +135,12 @@ def test_every_published_topic(start):
     with peer.lock:
         _, clear = peer.clearances[-1]
         _, target = peer.targets[-1]
-        _, markers = peer.markers[-1]
-        _, diag = peer.diagnostics[-1]
+        all_markers = [m for _, m in peer.markers[-20:]]
+        diags = {stamp_s(m.header): m for _, m in peer.diagnostics[-20:]}
+    # The markers and the diagnostics of one cycle carry its stamp: the newest such pair.
+    markers, diag = next(
+        (m, diags[stamp_s(m.markers[0].header)]) for m in reversed(all_markers) if stamp_s(m.markers[0].header) in diags
+    )
     c = {kv.key: kv.value for kv in diag.status[0].values}
     ns = {}
     for m in markers.markers:
@@ -117,7 +152,9 @@ def test_every_published_topic(start):
     world = pts @ r.T + np.array(CAMERA_POS)
     # The tool tip (last control point, from the markers of the same cycle) and its nearest
     # obstacle point (its segment in `nearest`): the nearest point is a point of the patch, the
-    # closest one, and clearance = distance − the point's radius (a link radius, ≤ 10 cm).
+    # closest one, and clearance = distance − the tool tip's radius (lwr4.toml: 2 cm). The
+    # engine measures to these very points (pixel centres at the frame's millimetre depths,
+    # held as f32 metres): they differ by f32 rounding only, ~1e-7 m at these distances.
     tip_p = ns["control_points"][0].points[-1]
     tip_p = np.array([tip_p.x, tip_p.y, tip_p.z])
     segs = ns["nearest"][0].points
@@ -125,12 +162,14 @@ def test_every_published_topic(start):
     nearest = [b for a, b in pairs if np.linalg.norm(a - tip_p) < 1e-9]
     assert nearest, "no nearest point for the tool tip"
     nearest = nearest[0]
-    assert np.linalg.norm(world - nearest, axis=1).min() < 0.01
+    assert np.linalg.norm(world - nearest, axis=1).min() < 1e-5
     geometric = np.linalg.norm(world - tip_p, axis=1).min()
-    assert abs(np.linalg.norm(nearest - tip_p) - geometric) < 0.005
+    assert abs(np.linalg.norm(nearest - tip_p) - geometric) < 1e-5
     tip = float(c["d_min.tool_tip"])
     assert tip < 0.3, c
-    assert geometric - 0.1 <= tip <= geometric + 1e-6, (tip, geometric)
+    radius = control_point_radius("tool_tip")
+    assert radius == 0.02
+    assert abs(tip - (geometric - radius)) < 1e-5, (tip, geometric, radius)
     assert float(c["risk.tool_tip"]) > 0
     assert math.isfinite(clear.data[-1]) and clear.data[-1] < 0.3
     # Target: in the world frame, stamped with ROS time, the controller's target.
@@ -163,16 +202,27 @@ def test_silent_publishers_hold_then_stop(start):
     wait_status(peer, lambda c: c["head_status"] == "tracking" and c["status"] == "0", 5, "tracking")
     time.sleep(0.5)
     # The head tracker falls silent: hold (last target kept), then stop after the grace period.
-    t_silent = time.time()
     peer.set_head(None)
     wait_status(peer, lambda c: c["head_status"] == "holding", 1.0, "head holding")
-    t_hold = time.time()
     c = values(peer, CONTROLLER)
     assert c["mode"] == "follow" and c["requested_mode"] == "follow"
     wait_status(peer, lambda c: c["head_status"] == "lost" and c["mode"] == "stop", 3.0, "head lost")
-    t_lost = time.time()
-    assert 0.05 < t_hold - t_silent < 0.5
-    assert 0.9 < t_lost - t_silent < 1.8, t_lost - t_silent
+    # When, on the controller's clock (the diagnostics' stamps, 20 Hz), measured from the
+    # stamp of the last head pose published: holding once it is older than head_max_age
+    # (0.1 s), lost head_grace (1 s) later. A transition shows in the next diagnostics: within
+    # two publish periods (0.1 s; one, plus slack for a late publication); it may come up to
+    # 20 ms early if the last two poses were lost (best-effort).
+    with peer.lock:
+        t_last = peer.head_last_stamp
+    history = [(t - t_last, c) for t, c in controller_history(peer) if t > t_last]
+    first_hold = next(dt for dt, c in history if c["head_status"] == "holding")
+    last_tracking = max((dt for dt, c in history if c["head_status"] == "tracking"), default=0.0)
+    first_lost = next(dt for dt, c in history if c["head_status"] == "lost")
+    last_holding = max(dt for dt, c in history if c["head_status"] == "holding")
+    assert last_tracking <= 0.1 + 1e-3 and 0.1 - 0.02 < first_hold <= 0.1 + 0.1, (last_tracking, first_hold)
+    assert last_holding <= 1.1 + 1e-3 and 1.1 - 0.02 < first_lost <= 1.1 + 0.1, (last_holding, first_lost)
+    assert all(c["mode"] == "follow" for dt, c in history if dt < first_lost)
+    assert next(c for dt, c in history if dt == first_lost)["mode"] == "stop"
     c = values(peer, CONTROLLER)
     assert c["requested_mode"] == "follow" and "head_lost" in peer.latest_status(CONTROLLER)[1]
     # The head comes back: tracking and follow resume.

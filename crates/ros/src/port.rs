@@ -308,7 +308,7 @@ mod tests {
         first.qd[0] = V;
         w.publish(first);
         assert!(p.read_state(0.0, &mut q, &mut qd));
-        let mut cycle = |p: &mut RosRobot, k: usize| {
+        let cycle = |p: &mut RosRobot, k: usize| {
             assert!(!p.send_command(at(k), Some(&command([x(k), 0.0], [V, 0.0]))), "cycle {k}");
             assert_eq!(rx.try_recv().unwrap().q[0], x(k), "cycle {k} passed unchanged");
         };
