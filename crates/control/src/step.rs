@@ -20,7 +20,7 @@ use crate::avoidance::RiskBounds;
 use crate::diagnostics::{Diagnostics, MAX_CONTROL_POINTS, StepStatus};
 use crate::head::{HeadFilter, HeadSample, HeadStatus};
 use crate::params::{ControllerParams, Mode, ParamError};
-use crate::sphere::{SphereDecision, task_limit_check};
+use crate::sphere::{SphereDecision, clamp_into_sphere, task_limit_check};
 use crate::ssm;
 use crate::tasks::{
     Pointing, circle_target, follow_target, nominal_velocity, pointing_axis, repulsion,
@@ -142,6 +142,9 @@ pub struct Controller {
     reference: Option<HeadReference>,
     target: Option<Vector3<f64>>,
     held_z_d: Option<Vector3<f64>>,
+    /// The tool's distance from the shoulder with every joint at 0 (the built-in arms
+    /// stretched upright) \[m\].
+    reach: f64,
     circle_start: f64,
     speed: f64,
     /// The previous command `(q, q̇)`: what a braking step integrates from.
@@ -158,6 +161,10 @@ fn ee_point_index(model: &RobotModel, params: &ControllerParams) -> usize {
 
 /// A position limit the box shaping can take for a joint without one (continuous joints).
 const UNLIMITED_POSITION: f64 = 1e6;
+
+/// How far inside the arm's reach a follow or circle target is kept \[m\] (docs/controller.md,
+/// "Singularities"): off the stretched, singular pose.
+pub const REACH_MARGIN: f64 = 0.05;
 
 impl Controller {
     /// A controller for `model` with `params` and the obstacle sensing `perception`.
@@ -194,7 +201,12 @@ impl Controller {
         }
         let ncp = model.control_points.len();
         let ee_point = ee_point_index(&model, &params);
-        let kin = KinematicsData::new(&model);
+        let mut kin = KinematicsData::new(&model);
+        let zero = [0.0; MAX_DOF];
+        let reach = match forward_kinematics(&model, &mut kin, &zero[..n], &zero[..n]) {
+            Ok(()) => (kin.ee().point.p_world - kin.shoulder(&model)).norm(),
+            Err(_) => f64::INFINITY,
+        };
         let theta_d = params.theta_d_deg.to_radians();
         let requested_mode = params.mode;
         Ok(Controller {
@@ -217,6 +229,7 @@ impl Controller {
             reference: None,
             target: None,
             held_z_d: None,
+            reach,
             circle_start: 0.0,
             speed: 0.0,
             last_command: None,
@@ -381,6 +394,14 @@ impl Controller {
             ),
             // No head reference yet (or stop before any target): hold where the tool is.
             (_, _, held) => held.unwrap_or(p_ee),
+        };
+        // A follow or circle target beyond the arm's reach: the closest point of the ball
+        // `REACH_MARGIN` inside it (C11).
+        let target = match mode {
+            Mode::Follow | Mode::Circle if self.reach > REACH_MARGIN => {
+                clamp_into_sphere(&target, &shoulder, self.reach - REACH_MARGIN)
+            }
+            _ => target,
         };
         self.target = Some(target);
         // Pointing: toward the head in use; frozen in stop; inactive with no head reference.

@@ -5,6 +5,7 @@ mod common;
 
 use common::*;
 use nalgebra::{Matrix3, Vector3};
+use tandem_control::step::REACH_MARGIN;
 use tandem_control::{
     ControlError, Controller, ControllerParams, DepthInput, HeadRejection, HeadStatus, Mode,
     Perception, StepInput, StepStatus,
@@ -220,56 +221,46 @@ fn a_nan_robot_state_gives_a_bounded_braking_step() {
     assert!(ctl.diagnostics().status.contains(StepStatus::BAD_ROBOT_STATE));
 }
 
+/// A task limit sphere far larger than the arm's reach and a head 3 m away: the target
+/// (0.3 m in front of the head) is out of reach. The controller keeps the follow target
+/// `REACH_MARGIN` inside the reach (C11), so the arm comes to rest as close to the requested
+/// target as that ball allows, off the stretched, singular pose (docs/controller.md,
+/// "Singularities"; without C11 it stalled stretched 0.15 m short of that, the SNS scale ~0).
 #[test]
-fn an_unreachable_target_is_approached_without_oscillation() {
-    // A task limit sphere far larger than the arm's reach and a head 3 m away: the target
-    // (0.3 m in front of the head) is out of reach; the SNS scaling and the speed law must
-    // bring the arm to rest as close as it gets.
-    let params = ControllerParams { sphere_radius: 5.0, ..ControllerParams::default() };
-    let mut lp = Loop::new(lwr4(), params, Perception::Disabled, &Q0);
-    let far =
-        head(0.0, Vector3::new(2.5, 1.5, 2.5), looking_along(&Vector3::new(-1.0, -0.6, -0.9)));
-    let mut errors = Vec::new();
-    for _ in 0..4000 {
-        let mut h = far;
-        h.t = lp.t;
-        lp.cycle(Some(&h), None);
-        errors.push(lp.ctl.diagnostics().position_error.norm());
-    }
-    assert!(errors[3999] > 0.5, "the target was reachable after all");
-    // It approaches (an arm that never moved would also settle).
-    assert!(errors[3999] < errors[0] - 1.0, "from {} m to {} m", errors[0], errors[3999]);
-    // The error settles (no oscillation): over the last 5 s it changes by < 5 mm (1.9 mm on
-    // 2026-12-22: the arm stretched at the singularity drifts under the lower-priority tasks,
-    // docs/controller.md "Singularities"), and the joints move slowly (0.065 rad/s at most).
-    let tail = &errors[3000..];
-    let (lo, hi) = tail.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
-    assert!(hi - lo < 5e-3, "error varies {lo}..{hi}");
-    assert!(lp.qd.iter().all(|v| v.abs() < 0.1), "not settled: {:?}", lp.qd);
-    assert_eq!(lp.violations, [0, 0, 0]);
-}
-
-/// Open finding (docs/controller.md, "Singularities"): the arm of the test above settles
-/// stretched straight (tool 1 m from the shoulder, A4 and A6 near 0, A3 at its −170° limit)
-/// but not toward the target: error 2.498 m where 2.346 m is reachable (2026-12-22).
-#[test]
-#[ignore = "open finding: an unreachable target leaves the arm straight but 0.15 m short of the closest reach"]
 fn an_unreachable_target_is_approached_as_close_as_the_arm_reaches() {
     let params = ControllerParams { sphere_radius: 5.0, ..ControllerParams::default() };
+    let d = params.d;
     let mut lp = Loop::new(lwr4(), params, Perception::Disabled, &Q0);
     let far =
         head(0.0, Vector3::new(2.5, 1.5, 2.5), looking_along(&Vector3::new(-1.0, -0.6, -0.9)));
-    for _ in 0..4000 {
+    let requested = tandem_control::tasks::follow_target(&far.position, &far.rotation, d);
+    let shoulder = Vector3::new(0.0, 0.0, 0.3105);
+    // The LWR4 stretched: the tool 1 m from the shoulder.
+    let reach = 1.0;
+    let mut fallbacks = 0;
+    for k in 0..7000 {
         let mut h = far;
         h.t = lp.t;
         lp.cycle(Some(&h), None);
+        if k >= 6000 && lp.ctl.diagnostics().status.contains(StepStatus::SOLVER_FALLBACK) {
+            fallbacks += 1;
+        }
     }
-    // The closest: the tool 1 m from the shoulder (the LWR4's fixed joint-2 origin),
-    // stretched toward the target.
-    let d = lp.ctl.diagnostics();
-    let closest = (d.target - Vector3::new(0.0, 0.0, 0.3105)).norm() - 1.0;
-    let error = d.position_error.norm();
-    assert!(error < closest + 0.01, "error {error:.4} m, closest {closest:.4} m, q {:?}", lp.q);
+    let diag = lp.ctl.diagnostics();
+    let closest = (requested - shoulder).norm() - reach;
+    assert!(closest > 2.0, "the target was reachable after all: {closest}");
+    // The target in use: on the line from the shoulder to the requested one, REACH_MARGIN
+    // inside the reach; the tool on it and at rest, the task met in full.
+    let along = (diag.target - shoulder).normalize().dot(&(requested - shoulder).normalize());
+    assert!((along - 1.0).abs() < 1e-9, "target off the line: {along}");
+    let radius = (diag.target - shoulder).norm();
+    assert!((radius - (reach - REACH_MARGIN)).abs() < 1e-9, "target at {radius} m");
+    assert!(diag.position_error.norm() < 1e-3, "error {} m", diag.position_error.norm());
+    let to_requested = (diag.ee_position - requested).norm();
+    assert!(to_requested < closest + REACH_MARGIN + 1e-3, "{to_requested} m, closest {closest} m");
+    assert!(lp.qd.iter().all(|v| v.abs() < 1e-3), "not at rest: {:?}", lp.qd);
+    assert_eq!(fallbacks, 0, "solver fallbacks over the last 5 s");
+    assert_eq!(lp.violations, [0, 0, 0]);
 }
 
 #[test]

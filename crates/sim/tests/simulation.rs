@@ -45,8 +45,10 @@ fn stepping_by_hand_is_the_run_and_an_external_robot_that_follows_is_the_same() 
 fn a_head_pose_from_elsewhere_becomes_the_controllers_head_input() {
     let scenario = Scenario::resolve("experiment-1").unwrap();
     let mut sim = Simulation::new(&scenario, &options(4.0)).unwrap();
-    // A headset 1.5 m in front of the robot, 1.3 m high, looking back at it (−x).
-    let position = Vector3::new(1.5, 0.1, 1.3);
+    // A headset 1.2 m in front of the robot, 1.0 m high, looking back at it (−x): outside the
+    // task limit sphere, so the target is 0.3 m inside the sphere on the line of sight, within
+    // the arm's reach (C11 would move a target beyond it off that line).
+    let position = Vector3::new(1.2, 0.1, 1.0);
     let look = Vector3::new(-1.0, 0.0, 0.0);
     let rotation = Matrix3::from_columns(&[Vector3::y(), -Vector3::z(), look]);
     for _ in 0..400 {
