@@ -51,7 +51,8 @@ fn kind_name(kind: FaultKind) -> &'static str {
 /// frozen camera is stale after `depth_max_age`, a wrong-size frame rejected when the first
 /// one arrives (a frame period + latency); a tracker dropout is holding after `head_max_age`, a
 /// NaN pose when the first one arrives; the monitored stop is at rest after the longest
-/// braking at the acceleration limits, the head lost `head_grace` after holding.
+/// braking at the acceleration limits, the head lost when the newest valid pose (from before
+/// the fault) is `head_max_age + head_grace` old.
 pub fn fault_outcomes(scenario: &Scenario, record: &Record, braking_s: f64) -> Vec<FaultOutcome> {
     let p = &scenario.controller;
     let period = record.period;
@@ -83,10 +84,12 @@ pub fn fault_outcomes(scenario: &Scenario, record: &Record, braking_s: f64) -> V
                     1.0 / scenario.tracker.rate_hz + scenario.tracker.latency_s + slack,
                 ),
             };
+            // The head is lost once the newest valid pose — from before the fault — is older
+            // than `head_max_age + head_grace`, whether the tracker went silent or sends NaN.
             let safe_limit = if camera_fault {
                 reaction_limit + braking_s + 5.0 * period
             } else {
-                reaction_limit + p.head_grace + slack
+                p.head_max_age + p.head_grace + slack
             };
             let first = |limit: f64, ok: &dyn Fn(&tandem_sim::Row) -> bool| {
                 record

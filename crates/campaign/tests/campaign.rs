@@ -79,6 +79,9 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         .collect();
     assert_eq!(robot_caused, KNOWN_ROBOT_CAUSED, "episodes with robot-caused contacts");
     assert!(t.simulated_s >= 16.0 * 4.0);
+    // Every injected fault reached its documented reaction and safe state in time.
+    assert!(t.faults_judged > 0, "no fault judged");
+    assert_eq!(t.faults_late, 0, "faults late to their safe state (faults.csv)");
     for f in ["campaign.json", "episodes.csv", "events.csv", "faults.csv", "report.md"] {
         assert!(whole.join(f).exists(), "{f}");
     }

@@ -25,6 +25,11 @@ fn fault_verdicts_follow_the_documented_reactions_and_catch_a_missing_one() {
     assert!(dropout.reaction_s.unwrap() <= p.head_max_age + 2.0 * period, "{dropout:?}");
     let grace = dropout.safe_s.unwrap() - dropout.reaction_s.unwrap();
     assert!((grace - p.head_grace).abs() <= 2.0 * period, "{dropout:?}");
+    // Both head faults: lost once the newest valid pose (from before the fault) is
+    // head_max_age + head_grace old.
+    for f in [dropout, nan] {
+        assert!((f.safe_limit_s - (p.head_max_age + p.head_grace + 2.0 * period)).abs() < 1e-12);
+    }
     // 0.5 s of NaN poses is shorter than the grace: held, never lost, and not late for it.
     assert_eq!(nan.safe_s, None);
     // The camera faults: the monitored stop at rest, within the longest braking.
