@@ -32,8 +32,9 @@ fn early_smoke_1_e000005() {
     check("early-smoke-1-e000005");
 }
 
+/// Fixed by the contact margin covering the self-removal padding (docs/equations.md, C10):
+/// the arm moved into a capsule it saw 3 cm farther than it was.
 #[test]
-#[ignore = "known failure: robot-caused contacts with a moving capsule (docs/validation.md, Findings)"]
 fn early_smoke_1_e000015() {
     check("early-smoke-1-e000015");
 }

@@ -118,6 +118,8 @@ pub struct ControllerParams {
     /// Contact margin `D_c` (m): at a clearance `D_min ≤ D_c` a body point's risk is 1, so the
     /// velocity bound toward its obstacle is 0 (23) instead of the sigmoid's `1 − f(D) > 0`,
     /// which lets an arm the task drags creep into what it touches (`docs/equations.md`, C10).
+    /// Default 0.04: the self-removal padding (0.03, an obstacle that close to the robot is
+    /// erased with it) + 0.01.
     pub contact_margin: f64,
     /// Relative rank tolerance of the SNS solver's pseudoinverse: task directions whose
     /// singular value is below this fraction of the largest are treated as lost (a singular
@@ -153,7 +155,7 @@ impl Default for ControllerParams {
             head_jump_margin: 0.05,
             depth_max_age: 0.1,
             influence_epsilon: 1e-3,
-            contact_margin: 0.01,
+            contact_margin: 0.04,
             rank_tolerance: 1e-3,
             ssm: SsmParams::default(),
         }
