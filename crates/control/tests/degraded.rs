@@ -424,3 +424,54 @@ fn bad_parameters_are_refused_with_the_key() {
     let e = ControllerParams::from_toml_str("contact_margin = 0.5\n").unwrap_err();
     assert_eq!(e.key(), "contact_margin");
 }
+
+/// C11's reach: the length of the chain of joint origins from the shoulder to the tool
+/// (written out here from the kinematics' joint origins).
+fn chain_reach(model: &RobotModel, kin: &tandem_model::KinematicsData) -> f64 {
+    let n = model.dof();
+    let mut points: Vec<Vector3<f64>> =
+        (model.shoulder_joint..n).map(|k| kin.joint_origin(k)).collect();
+    points.push(kin.ee().point.p_world);
+    points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+fn tool_distance(model: &RobotModel, kin: &mut tandem_model::KinematicsData, q: &[f64]) -> f64 {
+    tandem_model::forward_kinematics(model, kin, q, &vec![0.0; q.len()]).unwrap();
+    (kin.ee().point.p_world - kin.shoulder(model)).norm()
+}
+
+#[test]
+fn the_reach_is_met_by_the_in_line_arms_stretched() {
+    for name in ["lwr4", "iiwa14"] {
+        let model = RobotModel::builtin(name).unwrap();
+        let mut kin = tandem_model::KinematicsData::new(&model);
+        let d = tool_distance(&model, &mut kin, &vec![0.0; model.dof()]);
+        let reach = chain_reach(&model, &kin);
+        assert!((d - reach).abs() < 1e-9, "{name}: stretched {d} m, chain {reach} m");
+    }
+}
+
+proptest::proptest! {
+    /// No configuration within the joint limits puts the tool farther from the shoulder than
+    /// the chain's length, so C11's clamp takes away no target the arm could reach by more
+    /// than `REACH_MARGIN`. (The Panda's zero pose, folded at its elbow, is 0.50 m: a reach
+    /// taken from it cut its workspace, which this test found.)
+    #[test]
+    fn no_configuration_of_a_built_in_arm_reaches_beyond_its_chain(
+        u in proptest::collection::vec(0.0f64..1.0, 7),
+    ) {
+        for name in ["lwr4", "iiwa14", "panda"] {
+            let model = RobotModel::builtin(name).unwrap();
+            let mut kin = tandem_model::KinematicsData::new(&model);
+            let q: Vec<f64> = model
+                .joints
+                .iter()
+                .zip(&u)
+                .map(|(j, u)| j.limits.lower + u * (j.limits.upper - j.limits.lower))
+                .collect();
+            let d = tool_distance(&model, &mut kin, &q);
+            let reach = chain_reach(&model, &kin);
+            proptest::prop_assert!(d <= reach + 1e-9, "{name}: {d} m at {q:?}, chain {reach} m");
+        }
+    }
+}

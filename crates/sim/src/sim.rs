@@ -418,7 +418,8 @@ impl Simulation {
     /// [`Simulation::time`] (measured, or the commanded state of a position-controlled
     /// robot); returns the command to send (`None`: the step failed, nothing to send). The
     /// command is also checked against the bounds as the simulated robot would (its
-    /// violations count in the record).
+    /// violations count in the record). A state of the wrong length or not finite is refused
+    /// (`SimError::Robot`) and no cycle is run.
     pub fn step_measured(&mut self, q: &[f64], qd: &[f64]) -> Result<Option<StepOutput>, SimError> {
         let n = self.world.model.dof();
         if q.len() != n || qd.len() != n {
