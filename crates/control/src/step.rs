@@ -142,7 +142,7 @@ pub struct Controller {
     reference: Option<HeadReference>,
     target: Option<Vector3<f64>>,
     held_z_d: Option<Vector3<f64>>,
-    /// The arm's reach from the shoulder, [`reach`] \[m\].
+    /// The arm's reach from the shoulder, [`tandem_model::reach`] \[m\].
     reach: f64,
     circle_start: f64,
     speed: f64,
@@ -164,19 +164,6 @@ const UNLIMITED_POSITION: f64 = 1e6;
 /// How far inside the arm's reach a follow or circle target is kept \[m\] (docs/controller.md,
 /// "Singularities"): off the stretched, singular pose.
 pub const REACH_MARGIN: f64 = 0.05;
-
-/// The arm's reach from the shoulder (C11): the length of the chain of joint origins from the
-/// shoulder joint to the tool point, `Σ ‖o_{k+1} − o_k‖ + ‖p_tool − o_last‖`. Each term is fixed
-/// by one link whatever the configuration, so no pose puts the tool farther; the bound is met
-/// when the chain can line up (the LWR4 and the iiwa stretched).
-fn reach(model: &RobotModel, kin: &KinematicsData) -> f64 {
-    let n = model.dof();
-    let chain = (model.shoulder_joint..n.saturating_sub(1))
-        .map(|k| (kin.joint_origin(k + 1) - kin.joint_origin(k)).norm())
-        .sum::<f64>();
-    let last = n.saturating_sub(1).max(model.shoulder_joint);
-    chain + (kin.ee().point.p_world - kin.joint_origin(last)).norm()
-}
 
 impl Controller {
     /// A controller for `model` with `params` and the obstacle sensing `perception`.
@@ -213,12 +200,8 @@ impl Controller {
         }
         let ncp = model.control_points.len();
         let ee_point = ee_point_index(&model, &params);
-        let mut kin = KinematicsData::new(&model);
-        let zero = [0.0; MAX_DOF];
-        let reach = match forward_kinematics(&model, &mut kin, &zero[..n], &zero[..n]) {
-            Ok(()) => reach(&model, &kin),
-            Err(_) => f64::INFINITY,
-        };
+        let kin = KinematicsData::new(&model);
+        let reach = tandem_model::reach(&model);
         let theta_d = params.theta_d_deg.to_radians();
         let requested_mode = params.mode;
         Ok(Controller {

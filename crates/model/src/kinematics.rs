@@ -356,3 +356,103 @@ pub fn forward_kinematics(
     }
     Ok(())
 }
+
+/// The arm's reach (docs/equations.md, C11): the farthest the end-effector point gets from the
+/// shoulder joint's origin with every joint inside its position limits, `max_q ‖p_ee(q) −
+/// o_s(q)‖` \[m\]. `+∞` when a prismatic joint has no finite limits.
+///
+/// Found by coordinate ascent (each joint in turn moved by `±s` while that helps, `s` halved
+/// from a quarter of the joint's range to 10⁻⁷) from the zero pose, the limits' centre and 16
+/// quasi-random poses (an additive recurrence over the limits). A revolute joint is searched
+/// within one turn, `[max(lower, −π), min(upper, π)]`. For revolute joints never more than the
+/// chain's length ([`chain_length`]); the search stops as soon as it meets it (an arm that lines
+/// up, as the LWR4 and the iiwa at their zero pose). Thousands of forward-kinematics passes: for
+/// construction time, not the control cycle.
+pub fn reach(model: &RobotModel) -> f64 {
+    let n = model.dof();
+    let mut range = [(0.0, 0.0); MAX_DOF];
+    for (j, joint) in model.joints.iter().enumerate() {
+        let (lo, hi) = (joint.limits.lower, joint.limits.upper);
+        range[j] = match joint.kind {
+            JointKind::Revolute => {
+                let (lo, hi) = (lo.max(-std::f64::consts::PI), hi.min(std::f64::consts::PI));
+                if lo <= hi { (lo, hi) } else { (joint.limits.lower, joint.limits.lower) }
+            }
+            JointKind::Prismatic if lo.is_finite() && hi.is_finite() => (lo, hi),
+            JointKind::Prismatic => return f64::INFINITY,
+        };
+    }
+    let range = &range[..n];
+    let mut kin = KinematicsData::new(model);
+    let zero = [0.0; MAX_DOF];
+    let mut distance = |q: &[f64]| match forward_kinematics(model, &mut kin, q, &zero[..n]) {
+        Ok(()) => (kin.ee.point.p_world - kin.shoulder(model)).norm(),
+        Err(_) => 0.0,
+    };
+    // The chain's length bounds an arm of revolute joints only.
+    let revolute = model.joints.iter().all(|j| j.kind == JointKind::Revolute);
+    let bound = if revolute { chain_length(model).unwrap_or(f64::INFINITY) } else { f64::INFINITY };
+    let mut best = 0.0f64;
+    for start in 0..18 {
+        let mut q = [0.0; MAX_DOF];
+        for (j, &(lo, hi)) in range.iter().enumerate() {
+            q[j] = match start {
+                0 => 0.0f64.clamp(lo, hi),
+                1 => 0.5 * (lo + hi),
+                // Fractional parts of k·√p_j (p_j the j-th prime): spread over the box.
+                k => {
+                    let primes = [2.0f64, 3.0, 5.0, 7.0, 11.0, 13.0, 17.0, 19.0];
+                    let u = (k as f64 * primes[j % primes.len()].sqrt()).fract();
+                    lo + u * (hi - lo)
+                }
+            };
+        }
+        let q = &mut q[..n];
+        let mut d = distance(q);
+        let mut scale = 0.25;
+        while scale * std::f64::consts::PI > 1e-7 {
+            loop {
+                let before = d;
+                for (j, &(lo, hi)) in range.iter().enumerate() {
+                    let s = scale * (hi - lo);
+                    for step in [s, -s] {
+                        let old = q[j];
+                        q[j] = (old + step).clamp(lo, hi);
+                        let trial = distance(q);
+                        if trial > d {
+                            d = trial;
+                        } else {
+                            q[j] = old;
+                        }
+                    }
+                }
+                if d <= before {
+                    break;
+                }
+            }
+            scale *= 0.5;
+        }
+        best = best.max(d);
+        if best >= bound - 1e-9 {
+            break;
+        }
+    }
+    best.min(bound)
+}
+
+/// The length of the chain of joint origins from the shoulder joint to the end-effector point,
+/// `Σ ‖o_{k+1} − o_k‖ + ‖p_ee − o_last‖` at the zero pose \[m\]: each term is fixed by one
+/// revolute link whatever the configuration, so no pose puts the tool farther from the
+/// shoulder when every joint is revolute.
+/// `None` when the zero pose has no kinematics (a joint without 0 inside a non-finite range).
+pub fn chain_length(model: &RobotModel) -> Option<f64> {
+    let n = model.dof();
+    let mut kin = KinematicsData::new(model);
+    let zero = [0.0; MAX_DOF];
+    forward_kinematics(model, &mut kin, &zero[..n], &zero[..n]).ok()?;
+    let chain = (model.shoulder_joint..n.saturating_sub(1))
+        .map(|k| (kin.joint_origin(k + 1) - kin.joint_origin(k)).norm())
+        .sum::<f64>();
+    let last = n.saturating_sub(1).max(model.shoulder_joint);
+    Some(chain + (kin.ee().point.p_world - kin.joint_origin(last)).norm())
+}

@@ -23,7 +23,9 @@ pub use description::{
     RobotModel, Shape,
 };
 pub use error::{KinematicsError, ModelError};
-pub use kinematics::{FrameKinematics, KinematicsData, PointKinematics, forward_kinematics};
+pub use kinematics::{
+    FrameKinematics, KinematicsData, PointKinematics, chain_length, forward_kinematics, reach,
+};
 pub use urdf::ChainSpec;
 
 /// The linear-algebra crate of the public API, re-exported so callers use the same version.
