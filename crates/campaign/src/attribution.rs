@@ -4,12 +4,9 @@
 //! robot at its new configuration `q_k` and the body where it was at cycle `k − 1`: the event is
 //! **robot-caused** when that is smaller than the clearance at `k − 1` (the robot's motion over
 //! the cycle reduced it), otherwise **person-caused** (the person or the obstacle moved into a
-//! robot that was braking or at rest). In contact, where the clearance may not resolve the
-//! motion (a capsule's axis inside a box is at −radius at any depth), a robot that moved
-//! without changing the clearance (by more than [`RESOLUTION_M`]) is counted as the cause; a
-//! robot *moved* when a joint turned by more than [`RESOLUTION_RAD`] over the cycle (below it
-//! no point of the arm moves by more than a few nanometres: a robot at rest whose command
-//! carries rounding). The robot's approach speed is the reduction over the period (negative:
+//! robot that was braking, moving away, sliding along it or at rest). The ground truth resolves
+//! overlap (a signed distance, negative by how deep: `tandem_sim::geometry`), so the rule holds
+//! in contact too. The robot's approach speed is the reduction over the period (negative:
 //! the robot moved away).
 
 use serde::{Deserialize, Serialize};
@@ -19,10 +16,6 @@ use tandem_sim::{Record, World};
 
 /// Clearance changes up to this are rounding, not motion \[m\].
 pub const RESOLUTION_M: f64 = 1e-9;
-
-/// Joint displacements over a cycle up to this are rounding, not motion \[rad\]: at the
-/// built-in arms' reach (≤ 1.3 m) they move a point by at most [`RESOLUTION_M`]'s order.
-pub const RESOLUTION_RAD: f64 = 1e-9;
 
 /// Who made an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -110,17 +103,7 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
             let (cause, approach) = match &moved {
                 Some(moved) => {
                     let before = record.gt_row(k - 1)[b];
-                    // In contact, the clearance can stop resolving the motion (a capsule whose
-                    // axis is inside a box is at −radius however deep): a robot that moved
-                    // without changing it is counted as the cause (conservative).
-                    let robot_moved = row.diag.q[..n]
-                        .iter()
-                        .zip(&record.rows[k - 1].diag.q[..n])
-                        .any(|(a, b)| (a - b).abs() > RESOLUTION_RAD);
-                    let reduced = moved[b] < before - RESOLUTION_M
-                        || ((moved[b] - before).abs() <= RESOLUTION_M
-                            && before <= 0.0
-                            && robot_moved);
+                    let reduced = moved[b] < before - RESOLUTION_M;
                     let cause = if reduced { Cause::Robot } else { Cause::Person };
                     (cause, (before - moved[b]) / record.period)
                 }

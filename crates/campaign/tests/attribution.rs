@@ -1,5 +1,6 @@
-//! The attribution rule on constructed cases (robot into a static box: robot-caused; a box
-//! thrown at a robot at rest: person-caused), and the recomputed ground truth against the
+//! The attribution rule on constructed cases (robot into a static box: robot-caused, deeper
+//! and deeper; a box thrown at a robot at rest: person-caused; an arm moving inside a contact
+//! without reducing the clearance: not the cause), and the recomputed ground truth against the
 //! simulator's own.
 
 use tandem_campaign::attribution::{Cause, GroundTruth, RESOLUTION_M, events};
@@ -99,10 +100,12 @@ fn a_robot_driven_into_a_static_box_is_robot_caused() {
         assert_eq!(e.cause, Cause::Robot, "{e:?}");
         assert!(e.robot_approach_mps > -RESOLUTION_M / PERIOD, "{e:?}");
     }
-    // Approaching, the robot's own motion closes the gap (≈ the link's speed along it); once
-    // its axis is inside the box the clearance stays at −radius and the motion decides.
-    assert!(ev.iter().filter(|e| !e.contact).all(|e| e.robot_approach_mps > 0.0));
-    assert!(ev.iter().any(|e| e.contact && e.robot_approach_mps.abs() < RESOLUTION_M / PERIOD));
+    // The robot's own motion closes the gap (≈ the link's speed along it), and inside the box
+    // it goes on deepening the overlap, which the signed clearance resolves.
+    assert!(ev.iter().all(|e| e.robot_approach_mps > RESOLUTION_M / PERIOD), "{ev:?}");
+    let deepest = ev.iter().map(|e| e.clearance_m).fold(f64::INFINITY, f64::min);
+    // At the box's centre the axis is 0.05 m below every face: deeper than the radius alone.
+    assert!(deepest < -0.05, "the link's axis ends at the box's centre: {deepest} m");
     // Nothing before the arm came within the threshold: the first event's clearance is < 1 cm
     // and the cycle before it was clear.
     let first = (ev[0].t / PERIOD).round() as usize;
@@ -129,8 +132,7 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
         assert_eq!(e.robot_approach_mps, 0.0);
     }
     // The same with the arm "at rest" the way a controller's rounding leaves it: every joint
-    // alternating by 10⁻¹² rad. Inside the box the clearance does not resolve that, and a
-    // robot that moved would be counted as the cause; this one did not move (RESOLUTION_RAD).
+    // alternating by 10⁻¹² rad, which changes no clearance by more than RESOLUTION_M.
     let jitter = record(&s, &world, 300, |t| {
         let sign = if ((t / PERIOD).round() as usize).is_multiple_of(2) { 1.0 } else { -1.0 };
         q0().iter().map(|q| q + sign * 1e-12).collect()
@@ -138,6 +140,36 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
     let ev = events(&world, &jitter, 0.01);
     assert!(ev.iter().filter(|e| e.contact).count() > 10, "{ev:?}");
     assert!(ev.iter().all(|e| e.cause == Cause::Person), "{ev:?}");
+}
+
+/// A robot that moves in contact without reducing the clearance — here turning about its base
+/// axis inside a sphere centred on that axis, which leaves every distance as it is — is not the
+/// cause: the rule is "the robot's motion reduced the clearance", not "the robot moved".
+#[test]
+fn an_arm_turning_inside_a_sphere_on_its_axis_is_not_the_cause() {
+    let probe = scenario("");
+    let world = World::new(&probe).unwrap();
+    let model = &world.model;
+    let mut kin = KinematicsData::new(model);
+    forward_kinematics(model, &mut kin, &q0(), &vec![0.0; q0().len()]).unwrap();
+    let o = kin.shoulder(model);
+    assert!(o.xy().norm() < 1e-12, "the LWR4's shoulder is on its base axis: {o:?}");
+    let s = scenario(&format!(
+        "[[obstacle]]\nname = \"ball\"\nsphere = {{ center = [0.0, 0.0, {}], radius = 0.12 }}\n",
+        o.z
+    ));
+    let world = World::new(&s).unwrap();
+    let rec = record(&s, &world, 300, |t| {
+        let mut q = q0();
+        q[0] = 0.5 * t;
+        q
+    });
+    let ev = events(&world, &rec, 0.01);
+    assert!(ev.iter().filter(|e| e.contact).count() == 300, "in contact throughout: {ev:?}");
+    for e in &ev {
+        assert_eq!(e.cause, Cause::Person, "{e:?}");
+        assert!(e.robot_approach_mps.abs() < RESOLUTION_M / PERIOD, "{e:?}");
+    }
 }
 
 #[test]

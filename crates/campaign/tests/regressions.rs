@@ -70,8 +70,9 @@ fn smoke_1_e000012() {
     check("smoke-1-e000012");
 }
 
+/// Fixed by the contact margin 0.04 m (C10): the file had pinned the old default, 0.01 m, which
+/// it was written with (now the shipped default; docs/validation.md, Findings).
 #[test]
-#[ignore = "known failure: robot-caused contacts with the person's reaching hand (docs/validation.md, Findings)"]
 fn smoke_1_e000015() {
     check("smoke-1-e000015");
 }

@@ -109,19 +109,42 @@ fn balls(c1: Vector3<f64>, r1: f64, c2: Vector3<f64>, r2: f64) -> Separation {
     Separation { distance: n - r1 - r2, on_first: c1 + u * r1, on_second: c2 - u * r2 }
 }
 
-/// Closest point of the segment `a`–`b` to a box (golden-section search: the distance from a
-/// point moving along a segment to a convex set is convex in the parameter).
+/// Signed distance from `p` to a box's surface: the distance to the box outside, minus the
+/// depth below its nearest face inside (`‖max(l − h, 0)‖ + min(max_k(l_k − h_k), 0)` with
+/// `l = |Rᵀ(p − c)|`), and the surface point that realises it.
+fn box_signed_distance(
+    center: &Vector3<f64>,
+    rotation: &Matrix3<f64>,
+    half: &Vector3<f64>,
+    p: &Vector3<f64>,
+) -> (f64, Vector3<f64>) {
+    let local = rotation.transpose() * (p - center);
+    let excess = local.abs() - half;
+    if excess.max() > 0.0 {
+        let c = closest_on_box(center, rotation, half, p);
+        return ((p - c).norm(), c);
+    }
+    // Inside: out through the nearest face.
+    let k = excess.imax();
+    let mut on_face = local;
+    on_face[k] = half[k].copysign(local[k]);
+    (excess[k], center + rotation * on_face)
+}
+
+/// The point of the segment `a`–`b` deepest into (or nearest to) a box and the box surface
+/// point that realises its signed distance (golden-section search: the signed distance to a
+/// convex set is convex, so it is convex along a segment).
 fn segment_box(
     a: &Vector3<f64>,
     b: &Vector3<f64>,
     center: &Vector3<f64>,
     rotation: &Matrix3<f64>,
     half: &Vector3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
+) -> (f64, Vector3<f64>, Vector3<f64>) {
     let f = |t: f64| {
         let p = a + (b - a) * t;
-        let c = closest_on_box(center, rotation, half, &p);
-        ((p - c).norm_squared(), p, c)
+        let (d, c) = box_signed_distance(center, rotation, half, &p);
+        (d, p, c)
     };
     const INV_PHI: f64 = 0.618_033_988_749_894_9;
     let (mut lo, mut hi) = (0.0, 1.0);
@@ -145,11 +168,10 @@ fn segment_box(
         }
     }
     // The ends are candidates too (the search brackets the interior only to its precision).
-    let best = [f(0.0), f(1.0), f(0.5 * (lo + hi))]
+    [f(0.0), f(1.0), f(0.5 * (lo + hi))]
         .into_iter()
         .min_by(|x, y| x.0.total_cmp(&y.0))
-        .expect("three candidates");
-    (best.1, best.2)
+        .expect("three candidates")
 }
 
 impl Solid {
@@ -171,9 +193,11 @@ impl Solid {
         }
     }
 
-    /// The minimum distance to `other` (exact for capsule–capsule, to ~1e-12 m for capsule–box;
-    /// box–box is not needed by the simulator and is computed as a box against the other box's
-    /// centre segment of zero radius, a lower bound).
+    /// The signed distance to `other`: the minimum distance apart, negative when they overlap
+    /// (exact for capsule–capsule, to ~1e-12 m for capsule–box; box–box is not needed by the
+    /// simulator and is computed as a box against the other box's centre, a lower bound).
+    /// Overlap is resolved: two capsules at `|axis distance| − r₁ − r₂`, a capsule in a box at
+    /// its axis' deepest point's depth below the nearest face plus its radius.
     pub fn separation(&self, other: &Solid) -> Separation {
         match (self, other) {
             (
@@ -184,11 +208,13 @@ impl Solid {
                 balls(a1 + (b1 - a1) * s, *r1, a2 + (b2 - a2) * t, *r2)
             }
             (Solid::Capsule { a, b, radius }, Solid::Cuboid { center, rotation, half }) => {
-                let (p, c) = segment_box(a, b, center, rotation, half);
+                let (sd, p, c) = segment_box(a, b, center, rotation, half);
                 let d = c - p;
                 let n = d.norm();
-                let on_first = if n > 0.0 { p + d * (*radius / n) } else { p };
-                Separation { distance: n - radius, on_first, on_second: c }
+                // Toward the box's surface outside, away from it (deeper) inside.
+                let toward = if sd >= 0.0 { 1.0 } else { -1.0 };
+                let on_first = if n > 0.0 { p + d * (toward * *radius / n) } else { p };
+                Separation { distance: sd - radius, on_first, on_second: c }
             }
             (Solid::Cuboid { .. }, Solid::Capsule { .. }) => {
                 let s = other.separation(self);
@@ -202,8 +228,7 @@ impl Solid {
         }
     }
 
-    /// The distance from a point to the solid's surface (negative inside a capsule; 0 inside a
-    /// box).
+    /// The signed distance from a point to the solid's surface (negative inside).
     pub fn point_distance(&self, p: &Vector3<f64>) -> f64 {
         Solid::sphere(*p, 0.0).separation(self).distance
     }
@@ -298,11 +323,17 @@ mod tests {
             let half = Vector3::new(h.0, h.1, h.2);
             let s = Solid::Capsule { a, b, radius: r }
                 .separation(&Solid::Cuboid { center: c, rotation: rot, half });
-            // Brute force: dense samples of the axis, exact point–box distance of each.
+            // Brute force: dense samples of the axis, each point's exact signed distance (outside
+            // to the nearest box point, inside minus the distance to the nearest face plane).
             let n = 4000;
             let brute = (0..=n).map(|i| {
                 let p = a + (b - a) * (i as f64 / n as f64);
-                (p - closest_on_box(&c, &rot, &half, &p)).norm()
+                let l = rot.transpose() * (p - c);
+                if (0..3).all(|k| l[k].abs() <= half[k]) {
+                    -(0..3).map(|k| half[k] - l[k].abs()).fold(f64::INFINITY, f64::min)
+                } else {
+                    (p - closest_on_box(&c, &rot, &half, &p)).norm()
+                }
             }).fold(f64::INFINITY, f64::min) - r;
             prop_assert!(s.distance <= brute + 1e-9);
             prop_assert!(brute - s.distance < 1e-3, "search {} brute {}", s.distance, brute);
@@ -362,6 +393,26 @@ mod tests {
         assert!((s.on_second - Vector3::new(0.0, 0.0, 0.5)).norm() < 1e-9);
         // A point near a corner: √3 · 0.5 beyond the corner diagonal.
         assert!((cube.point_distance(&Vector3::repeat(1.0)) - 0.75f64.sqrt()).abs() < 1e-9);
-        assert!(cube.point_distance(&Vector3::zeros()) == 0.0);
+        // Inside: the depth below the nearest face, which grows as the point goes deeper.
+        assert!((cube.point_distance(&Vector3::zeros()) + 0.5).abs() < 1e-12);
+        assert!((cube.point_distance(&Vector3::new(0.0, 0.0, 0.4)) + 0.1).abs() < 1e-12);
+        // A capsule through the box along x at z = 0.1, 0.4 below the top face; with radius
+        // 0.05 the overlap is 0.45 (its ends stick out; the deepest axis point is inside), the
+        // witness on the top face.
+        let rod = Solid::Capsule {
+            a: Vector3::new(-2.0, 0.0, 0.1),
+            b: Vector3::new(2.0, 0.0, 0.1),
+            radius: 0.05,
+        };
+        let s = rod.separation(&cube);
+        assert!((s.distance + 0.45).abs() < 1e-9, "{}", s.distance);
+        assert!((s.on_second.z - 0.5).abs() < 1e-9, "{:?}", s.on_second);
+        // Half as deep, half the overlap: the clearance resolves the motion inside the box.
+        let shallow = Solid::Capsule {
+            a: Vector3::new(-2.0, 0.0, 0.3),
+            b: Vector3::new(2.0, 0.0, 0.3),
+            radius: 0.05,
+        };
+        assert!((shallow.separation(&cube).distance + 0.25).abs() < 1e-9);
     }
 }
