@@ -52,6 +52,15 @@ fn smoke_1_e000005() {
     check("smoke-1-e000005");
 }
 
+/// Found by the default profile's campaign of seed 7: a moving box came 6.4 mm into the Panda's
+/// upper arm and kept pace with it for 3.7 s while the arm went on moving inside it (273
+/// robot-caused cycles); fixed by holding the joints that move a point with something inside
+/// its ball (docs/equations.md, C12).
+#[test]
+fn default_7_e000007() {
+    check("default-7-e000007");
+}
+
 #[test]
 #[ignore = "known failure: robot-caused contacts with a moving capsule and the person (docs/validation.md, Findings)"]
 fn smoke_1_e000008() {

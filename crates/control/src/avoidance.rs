@@ -51,6 +51,23 @@ impl RiskBounds {
         }
     }
 
+    /// Holds in both directions every joint that moves a control point (column norm above
+    /// `epsilon`) and is not moving it away from `u_min` at velocity `qd` (C12).
+    pub fn freeze_point(
+        &mut self,
+        jacobian: &[Vector3<f64>],
+        u_min: &Vector3<f64>,
+        qd: &[f64],
+        epsilon: f64,
+    ) {
+        for (i, (column, v)) in jacobian.iter().zip(qd).enumerate() {
+            if column.norm() > epsilon && column.dot(u_min) * v >= 0.0 {
+                self.scale_positive[i] = 0.0;
+                self.scale_negative[i] = 0.0;
+            }
+        }
+    }
+
     /// The per-joint factor the paper plots as "joint limit scaling": the smaller of the two.
     pub fn scale(&self, i: usize) -> f64 {
         self.scale_positive[i].min(self.scale_negative[i])

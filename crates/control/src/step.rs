@@ -572,9 +572,9 @@ impl Controller {
         true
     }
 
-    /// The acceleration box of every joint: risk-shaped velocity bounds (21)–(23) — or zero
-    /// velocity bounds in a monitored stop — through the viability box of `docs/equations.md` (24),
-    /// C2.
+    /// The acceleration box of every joint: risk-shaped velocity bounds (21)–(23), C10, C12 — or
+    /// zero velocity bounds in a monitored stop — through the viability box of
+    /// `docs/equations.md` (24), C2.
     fn shape_boxes(
         &mut self,
         q: &[f64; MAX_DOF],
@@ -593,6 +593,11 @@ impl Controller {
                     let jac = &self.kin.control_points()[i].jacobian[..n];
                     // C10: at the contact margin no motion toward the obstacle is left.
                     let touching = pd.d_min.is_some_and(|d| d <= self.params.contact_margin);
+                    // C12: with something inside the point's ball, no motion of it but away.
+                    if pd.d_min.is_some_and(|d| d <= 0.0) {
+                        let eps = self.params.influence_epsilon;
+                        self.risk.freeze_point(jac, &u, &qd[..n], eps);
+                    }
                     let risk = if touching { 1.0 } else { pd.risk };
                     self.risk.add_point(jac, &u, risk, self.params.influence_epsilon);
                 }

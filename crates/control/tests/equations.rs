@@ -177,6 +177,26 @@ fn risk_bounds_reduce_only_the_directions_toward_the_obstacle() {
     assert_eq!(c, RiskBounds::default());
 }
 
+/// C12: a point with something inside its ball holds, in both directions, every joint that
+/// moves it and is not already moving it away; a joint moving it away keeps its bounds, and a
+/// joint that does not move it (column below ε) is left alone.
+#[test]
+fn an_overlapped_point_holds_the_joints_not_moving_it_away() {
+    let mut b = RiskBounds::default();
+    let jac =
+        [v(1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0), v(0.0, 0.0, 0.0), v(-1.0, 0.0, 0.0)];
+    // Obstacle along +x. Joint 0 moves the point toward it, joint 1 away (−x at q̇ < 0),
+    // joint 2 along it (tangential), joint 3 not at all, joint 4 at rest.
+    let qd = [0.5, -0.5, 0.3, 0.7, 0.0];
+    b.freeze_point(&jac, &v(1.0, 0.0, 0.0), &qd, 1e-3);
+    assert_eq!((b.scale_positive[0], b.scale_negative[0]), (0.0, 0.0), "toward: held");
+    assert_eq!((b.scale_positive[1], b.scale_negative[1]), (1.0, 1.0), "away: free");
+    assert_eq!((b.scale_positive[2], b.scale_negative[2]), (0.0, 0.0), "tangential: held");
+    assert_eq!((b.scale_positive[3], b.scale_negative[3]), (1.0, 1.0), "no influence");
+    assert_eq!((b.scale_positive[4], b.scale_negative[4]), (0.0, 0.0), "at rest: held");
+    assert_eq!(b.velocity_bounds(0, 2.0), (-0.0, 0.0));
+}
+
 #[test]
 fn ssm_protective_distance_matches_the_worked_example() {
     // docs/equations.md, SSM: v_h = 1.6, T_r = 0.1, T_s = 0.3, v_r = 0.5, C = 0.2, Z_d = 0.05,
