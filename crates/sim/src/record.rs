@@ -112,7 +112,7 @@ pub struct Record {
     pub gt_names: Vec<String>,
     /// Danger threshold ρ \[m\].
     pub rho: f64,
-    /// Reach of the arm from the shoulder (to the end-effector at q = 0) \[m\].
+    /// Reach of the arm from the shoulder, `tandem_model::reach` (docs/equations.md, C11) \[m\].
     pub reach: f64,
     /// One row per cycle.
     pub rows: Vec<Row>,
@@ -134,12 +134,7 @@ impl Record {
         let model = &world.model;
         let mut gt_names = vec!["human".to_owned()];
         gt_names.extend(world.obstacles.iter().map(|o| o.name.clone()));
-        let mut kin = tandem_model::KinematicsData::new(model);
-        let zero = vec![0.0; model.dof()];
-        let reach = match tandem_model::forward_kinematics(model, &mut kin, &zero, &zero) {
-            Ok(()) => (kin.ee().point.p_world - kin.shoulder(model)).norm(),
-            Err(_) => f64::INFINITY,
-        };
+        let reach = tandem_model::reach(model);
         Record {
             scenario: scenario.name.clone(),
             robot: scenario.robot.name.clone(),
