@@ -121,8 +121,8 @@ pub struct Simulation {
     robot: SimRobot,
     /// The simulated robot's port: the command guard and the commanded state.
     port: CommandStream,
-    /// Whether the guard braked in the cycle not recorded yet.
-    guard_braked: bool,
+    /// What the guard did in the cycle not recorded yet.
+    verdict: Verdict,
     tracker: HeadTracker,
     head_override: Option<HeadSample>,
     /// The control loop's ends of the hand-overs: the cycle.
@@ -241,7 +241,7 @@ impl Simulation {
             controller,
             robot,
             port,
-            guard_braked: false,
+            verdict: Verdict::Passed,
             head_override: None,
             ends,
             io,
@@ -397,7 +397,7 @@ impl Simulation {
         let proposed = self.cycle(&q[..n], &qd[..n])?;
         let (command, verdict) = self.port.send(proposed.as_ref())?;
         let command = *command;
-        self.guard_braked = matches!(verdict, Verdict::Braked(_));
+        self.verdict = verdict;
         self.complete_cycle();
         self.robot.command(command.q())?;
         self.end_cycle();
@@ -626,8 +626,13 @@ impl Simulation {
         let kin = self.controller.kinematics();
         self.world.scene(t, &mut self.now_scene);
         let mut row = Row::new(diag);
-        if std::mem::take(&mut self.guard_braked) {
+        // The status bit for every braked cycle; the count by the port's rule (a cycle without
+        // a proposal brakes but is no intervention).
+        let verdict = std::mem::replace(&mut self.verdict, Verdict::Passed);
+        if matches!(verdict, Verdict::Braked(_)) {
             row.diag.status |= StepStatus::GUARD_BRAKED;
+        }
+        if verdict.is_intervention() {
             self.record.guard_interventions += 1;
         }
         row.step_wall_s = step_wall;

@@ -80,6 +80,15 @@ pub enum Verdict {
     Braked(GuardBreach),
 }
 
+impl Verdict {
+    /// Whether the guard replaced a proposal (a bound breach or a malformed one): what
+    /// [`GuardStats::interventions`] counts. A cycle without a proposal ([`Breach::Missing`])
+    /// brakes too, but is the step's own fallback, not the guard correcting a command.
+    pub fn is_intervention(&self) -> bool {
+        matches!(self, Verdict::Braked(b) if b.kind != Breach::Missing)
+    }
+}
+
 /// Counters of a guard.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct GuardStats {

@@ -52,6 +52,7 @@ proptest! {
         let mut v = vec![0.0; n];
         g.velocity(&mut v);
         let mut prev_step: Vec<f64> = v.iter().map(|v| v * period).collect();
+        let mut interventions = 0u64;
         for (k, row) in seq.iter().enumerate() {
             let mut x = vec![0.0; n];
             let mut missing = false;
@@ -65,7 +66,12 @@ proptest! {
                     Proposal::Missing => { missing = true; 0.0 }
                 };
             }
-            let (out, _) = g.admit(if missing { None } else { Some(&x) }).unwrap();
+            let (out, verdict) = g.admit(if missing { None } else { Some(&x) }).unwrap();
+            // A missing proposal brakes but is no intervention; the counter counts the others.
+            if missing {
+                prop_assert!(matches!(verdict, Verdict::Braked(_)) && !verdict.is_intervention());
+            }
+            interventions += u64::from(verdict.is_intervention());
             for j in 0..n {
                 let l = lims[j];
                 let (vt, c) = (l.v_max * period, l.a_max * period * period);
@@ -89,6 +95,7 @@ proptest! {
                 prev[j] = out[j];
             }
         }
+        prop_assert_eq!(g.stats().interventions, interventions);
         // Braking from wherever the stream is reaches rest within ⌈V/(A T)⌉ + 1 cycles.
         let most = lims.iter().map(|l| (l.v_max / (l.a_max * period)).ceil() as usize).max().unwrap();
         for _ in 0..=most { g.admit(None).unwrap(); }
