@@ -55,8 +55,40 @@ pub(crate) fn pose_to_isometry(
     ))
 }
 
+/// Refuses XML namespaces other than the root element's (declarations aside): a URDF needs
+/// none, and urdf-rs, which
+/// re-serialises the document before reading it, panics on a name in a namespace without a
+/// bound prefix (e.g. an attribute `:velocity` under a default `xmlns`; found by the
+/// `robot_description` fuzz target, docs/validation.md).
+fn check_namespaces(text: &str) -> Result<(), ModelError> {
+    let root: xml::Element = text.parse().map_err(|e| ModelError::UrdfSyntax(format!("{e:?}")))?;
+    fn walk(e: &xml::Element, ns: &Option<String>) -> Result<(), ModelError> {
+        let foreign = |what: &str, name: &str| {
+            Err(ModelError::UrdfSyntax(format!(
+                "{what} `{name}` is in an XML namespace; a URDF uses none"
+            )))
+        };
+        if e.ns != *ns {
+            return foreign("element", &e.name);
+        }
+        // Namespace declarations (`xmlns:xacro=…`, as xacro-generated files carry) and `xml:`
+        // attributes are in the two namespaces the parser binds itself.
+        let bound = ["http://www.w3.org/2000/xmlns/", "http://www.w3.org/XML/1998/namespace"];
+        let unbound = |a: &Option<String>| a.as_deref().is_some_and(|a| !bound.contains(&a));
+        if let Some(((name, _), _)) = e.attributes.iter().find(|((_, a), _)| unbound(a)) {
+            return foreign("attribute", name);
+        }
+        e.children.iter().try_for_each(|c| match c {
+            xml::Xml::ElementNode(child) => walk(child, ns),
+            _ => Ok(()),
+        })
+    }
+    walk(&root, &root.ns)
+}
+
 impl UrdfTree {
     pub(crate) fn parse(text: &str) -> Result<Self, ModelError> {
+        check_namespaces(text)?;
         let robot =
             urdf_rs::read_from_string(text).map_err(|e| ModelError::UrdfSyntax(e.to_string()))?;
         let mut links = HashMap::new();

@@ -435,3 +435,23 @@ fn kinematics_rejects_bad_input_without_touching_the_data() {
     assert!(forward_kinematics(&m, &mut d, &q, &bad).is_err());
     assert_eq!(d.ee().point.p_world, before);
 }
+
+/// A name in an XML namespace without a bound prefix (here the attribute `:velocity` under a
+/// default `xmlns`) made urdf-rs panic while it re-serialised the document; it is a typed
+/// syntax error now. The input is the `robot_description` fuzz target's crash, kept as its seed
+/// `fuzz/seeds/robot_description/namespace-without-prefix`. A namespace *declaration* on the
+/// root (as xacro-generated files carry) still loads.
+#[test]
+fn a_name_in_an_unbound_namespace_is_a_syntax_error_not_a_panic() {
+    let text = include_str!("data/namespace-without-prefix.urdf");
+    let e = RobotModel::from_urdf_str(text, &ChainSpec::default()).unwrap_err();
+    assert!(matches!(&e, ModelError::UrdfSyntax(m) if m.contains("namespace")), "{e}");
+    let panda = include_str!("../robots/panda/panda.urdf").replacen(
+        "<robot name=\"franka_panda\"",
+        "<robot xmlns:xacro=\"http://www.ros.org/wiki/xacro\" name=\"franka_panda\"",
+        1,
+    );
+    assert!(panda.contains("xmlns:xacro"));
+    let model = RobotModel::from_urdf_str(&panda, &ChainSpec::default()).unwrap();
+    assert_eq!(model.dof(), 7);
+}
