@@ -397,7 +397,8 @@ pub fn reach(model: &RobotModel) -> f64 {
         let mut q = [0.0; MAX_DOF];
         for (j, &(lo, hi)) in range.iter().enumerate() {
             q[j] = match start {
-                0 => 0.0f64.clamp(lo, hi),
+                // `max`/`min`, not `clamp`: no panic whatever the limits.
+                0 => 0.0f64.max(lo).min(hi),
                 1 => 0.5 * (lo + hi),
                 // Fractional parts of k·√p_j (p_j the j-th prime): spread over the box.
                 k => {
@@ -417,7 +418,7 @@ pub fn reach(model: &RobotModel) -> f64 {
                     let s = scale * (hi - lo);
                     for step in [s, -s] {
                         let old = q[j];
-                        q[j] = (old + step).clamp(lo, hi);
+                        q[j] = (old + step).max(lo).min(hi);
                         let trial = distance(q);
                         if trial > d {
                             d = trial;
