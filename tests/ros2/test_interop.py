@@ -52,11 +52,21 @@ def controller_history(peer):
     ]
 
 
+def control_points():
+    """The control points of the robot description the node runs (lwr4), in order."""
+    with open(REPO / "crates" / "model" / "robots" / "lwr4" / "lwr4.toml", "rb") as f:
+        return tomllib.load(f)["control_point"]
+
+
 def control_point_radius(name):
     """A control point's radius in the robot description the node runs (lwr4)."""
-    with open(REPO / "crates" / "model" / "robots" / "lwr4" / "lwr4.toml", "rb") as f:
-        points = tomllib.load(f)["control_point"]
-    return next(p["radius"] for p in points if p["name"] == name)
+    return next(p["radius"] for p in control_points() if p["name"] == name)
+
+
+# The number of control points and the tool tip's index among them (the paper's nine, the tool
+# tip last of those, then the hand: docs/equations.md C13).
+N_POINTS = len(control_points())
+TIP = next(k for k, p in enumerate(control_points()) if p["name"] == "tool_tip")
 
 
 def test_commands_come_back_and_follow_the_head(start):
@@ -108,8 +118,8 @@ def test_every_published_topic(start):
     wait_status(peer, lambda c: int(c["status"]) & 4, 5, "depth_stale")
     with peer.lock:
         _, clear = peer.clearances[-1]
-    assert len(clear.data) == 9 and all(math.isnan(x) for x in clear.data)
-    assert clear.layout.dim[0].label == "control_points" and clear.layout.dim[0].size == 9
+    assert len(clear.data) == N_POINTS and all(math.isnan(x) for x in clear.data)
+    assert clear.layout.dim[0].label == "control_points" and clear.layout.dim[0].size == N_POINTS
     # A wall far behind: fresh depth, nothing within rho (inf clearances).
     peer.set_depth(wall_mm(3.8))
     wait_status(peer, lambda c: c["status"] == "0", 5, "fresh depth")
@@ -150,12 +160,12 @@ def test_every_published_topic(start):
     zs = np.full(us.shape, int(z * 1000) / 1000.0)
     pts = np.stack([(us - CX) * zs / FX, (vs - CY) * zs / FX, zs], axis=-1).reshape(-1, 3)
     world = pts @ r.T + np.array(CAMERA_POS)
-    # The tool tip (last control point, from the markers of the same cycle) and its nearest
+    # The tool tip (control point TIP, from the markers of the same cycle) and its nearest
     # obstacle point (its segment in `nearest`): the nearest point is a point of the patch, the
     # closest one, and clearance = distance − the tool tip's radius (lwr4.toml: 2 cm). The
     # engine measures to these very points (pixel centres at the frame's millimetre depths,
     # held as f32 metres): they differ by f32 rounding only, ~1e-7 m at these distances.
-    tip_p = ns["control_points"][0].points[-1]
+    tip_p = ns["control_points"][0].points[TIP]
     tip_p = np.array([tip_p.x, tip_p.y, tip_p.z])
     segs = ns["nearest"][0].points
     pairs = [(np.array([a.x, a.y, a.z]), np.array([b.x, b.y, b.z])) for a, b in zip(segs[::2], segs[1::2])]
@@ -171,7 +181,7 @@ def test_every_published_topic(start):
     assert radius == 0.02
     assert abs(tip - (geometric - radius)) < 1e-5, (tip, geometric, radius)
     assert float(c["risk.tool_tip"]) > 0
-    assert math.isfinite(clear.data[-1]) and clear.data[-1] < 0.3
+    assert math.isfinite(clear.data[TIP]) and clear.data[TIP] < 0.3
     # Target: in the world frame, stamped with ROS time, the controller's target.
     assert target.header.frame_id == "world"
     assert abs(target.header.stamp.sec - time.time()) < 5
@@ -182,8 +192,8 @@ def test_every_published_topic(start):
     assert markers.markers[0].action == 3
     assert {"robot", "control_points", "nearest", "target"} <= set(ns), set(ns)
     cps = ns["control_points"][0]
-    assert len(cps.points) == 9 and len(cps.colors) == 9
-    assert cps.colors[-1].r > 0 and cps.colors[-1].g < 1
+    assert len(cps.points) == N_POINTS and len(cps.colors) == N_POINTS
+    assert cps.colors[TIP].r > 0 and cps.colors[TIP].g < 1
     assert len(ns["nearest"][0].points) >= 2
     assert all(m.header.frame_id == "world" for m in markers.markers)
     # Diagnostics: the three statuses, a level, the runtime's figures.

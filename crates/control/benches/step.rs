@@ -1,4 +1,4 @@
-//! The controller step (docs/benchmarks.md): kinematics, 9 control points' distances against
+//! The controller step (docs/benchmarks.md): kinematics, the LWR4's control points' distances against
 //! a 640×480 frame with a person in view, task generation, bound shaping, both SNS levels; and
 //! the same step without the depth evaluation.
 
@@ -53,11 +53,9 @@ fn bench_step(c: &mut Criterion) {
         },
         valid: true,
     };
+    let full = format!("step/full ({} points vs 640x480)", model.control_points.len());
     for (name, perception) in [
-        (
-            "step/full (9 points vs 640x480)",
-            Perception::Depth(DistanceEngine::new(vec![cam.clone()]).unwrap()),
-        ),
+        (full.as_str(), Perception::Depth(DistanceEngine::new(vec![cam.clone()]).unwrap())),
         ("step/without depth evaluation", Perception::Disabled),
     ] {
         let mut ctl =

@@ -40,11 +40,9 @@ fn main() {
         let x = Vector3::y().cross(&z).normalize();
         Matrix3::from_columns(&[x, z.cross(&x), z])
     };
+    let full = format!("full step ({} points vs 640x480)", model.control_points.len());
     for (name, perception) in [
-        (
-            "full step (9 points vs 640x480)",
-            Perception::Depth(DistanceEngine::new(vec![cam.clone()]).expect("engine")),
-        ),
+        (full.as_str(), Perception::Depth(DistanceEngine::new(vec![cam.clone()]).expect("engine"))),
         ("step without depth evaluation", Perception::Disabled),
     ] {
         let mut ctl = Controller::new(model.clone(), ControllerParams::default(), perception)

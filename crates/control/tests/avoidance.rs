@@ -103,8 +103,10 @@ fn an_obstacle_next_to_the_forearm_is_avoided_by_redundancy() {
     // The tool still converges (redundancy), as it does without the obstacle.
     assert!(d.position_error.norm() < 0.005, "error {}", d.position_error.norm());
     assert!(blind.ctl.diagnostics().position_error.norm() < 0.005);
-    // Joints after the forearm's link (A5, A6) cannot move it toward anything: never reduced.
-    assert!(!reduced[5] && !reduced[6], "{reduced:?}");
+    // A6 rolls the hand about its own axis: it moves no body point (the tool tip is not one,
+    // I10), so it is never reduced (I11). A5 swings the hand point, which sees the obstacle
+    // too (C13).
+    assert!(!reduced[6], "{reduced:?}");
     assert!(reduced[..5].iter().any(|r| *r), "some joint before the forearm must be reduced");
     assert_eq!(lp.violations, [0, 0, 0]);
 }

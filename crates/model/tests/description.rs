@@ -51,8 +51,9 @@ fn lwr4_matches_the_published_geometry() {
         assert!((joint.limits.acceleration - 300.0 * deg).abs() < 1e-12);
     }
     m.check_limits_for_control().unwrap();
-    // The paper's 9 control points: 4 on the upper arm, 4 on the forearm, the tool tip.
-    assert_eq!(m.control_points.len(), 9);
+    // The paper's 9 control points: 4 on the upper arm, 4 on the forearm, the tool tip; then the
+    // hand on the flange face (docs/equations.md C13).
+    assert_eq!(m.control_points.len(), 10);
     let cps = d.control_points();
     // At 1/4 .. 4/4 of each segment; points 1 and 3 on the kinked links' capsule axes, off the
     // joint axis by the link's offset at that height (docs/robot-description.md).
@@ -66,6 +67,8 @@ fn lwr4_matches_the_published_geometry() {
         assert!((fore - Vector3::new(0.0, expect, 0.0)).norm() < 1e-4, "forearm {k}: {fore}");
     }
     assert!(close(cps[8].p_world, [0.0, 0.0, 1.3105]));
+    assert_eq!(m.control_points[9].name, "hand");
+    assert!(close(cps[9].p_world, [0.0, 0.0, 1.1785]));
     assert!(matches!(
         m.control_points[1].location,
         PointLocation::BetweenJoints { from: 2, to: 3, .. }

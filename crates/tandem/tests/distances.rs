@@ -156,7 +156,7 @@ fn distances_with_the_robot_removes_the_arm_and_keeps_the_hand() {
         .lines()
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
-    assert_eq!(lines.len(), 9, "one line per control point of the LWR4");
+    assert_eq!(lines.len(), model.control_points.len(), "one line per control point of the LWR4");
     // The forearm's middle sees the hand at about 8 cm; nothing sees the arm itself.
     let d = lines[5]["d_min"].as_f64().expect("the hand is within ρ");
     assert!((d - 0.08).abs() < 0.02, "forearm clearance {d}");
