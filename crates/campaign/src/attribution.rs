@@ -42,6 +42,11 @@ pub struct Event {
     pub cause: Cause,
     /// How fast the robot's own motion closed the clearance over the cycle \[m/s\].
     pub robot_approach_mps: f64,
+    /// What the controller perceived at that cycle: the smallest clearance `d_min` over the
+    /// body points (every control point but the end-effector point, I10) \[m\]; `None` when
+    /// no body point had anything within ρ or the depth was not fresh (monitored stop). Not
+    /// necessarily the same body: the depth image does not say what it sees.
+    pub perceived_m: Option<f64>,
 }
 
 /// Recomputes the ground truth at other configurations and times.
@@ -79,10 +84,12 @@ impl<'w> GroundTruth<'w> {
     }
 }
 
-/// The contacts and near contacts of a run (`threshold`: the near-contact clearance), in
-/// cycle order, the person before the obstacles.
-pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
+/// The contacts and near contacts of a run (`threshold`: the near-contact clearance; `ee_point`:
+/// the name of the end-effector point, which [`Event::perceived_m`] leaves out), in cycle order,
+/// the person before the obstacles.
+pub fn events(world: &World, record: &Record, threshold: f64, ee_point: &str) -> Vec<Event> {
     let n = record.n;
+    let ee = record.control_points.iter().position(|c| c == ee_point);
     // The person (gt[0]), then the obstacles that are not part of a person.
     let bodies: Vec<usize> = std::iter::once(0)
         .chain(world.obstacles.iter().enumerate().filter(|(_, o)| !o.human).map(|(j, _)| j + 1))
@@ -95,6 +102,12 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
             continue;
         }
         let moved = (k > 0).then(|| truth.at(&row.diag.q[..n], record.rows[k - 1].diag.t).to_vec());
+        let perceived = row.diag.d_min[..row.diag.n_points]
+            .iter()
+            .enumerate()
+            .filter(|&(i, d)| Some(i) != ee && d.is_finite())
+            .map(|(_, &d)| d)
+            .reduce(f64::min);
         for &b in &bodies {
             let d = now[b];
             if d.is_nan() || d >= threshold {
@@ -117,6 +130,7 @@ pub fn events(world: &World, record: &Record, threshold: f64) -> Vec<Event> {
                 contact: d <= 0.0,
                 cause,
                 robot_approach_mps: approach,
+                perceived_m: perceived,
             });
         }
     }

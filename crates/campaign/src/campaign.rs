@@ -134,7 +134,8 @@ pub fn evaluate(
     let record = tandem_sim::run(scenario, &options)?;
     let world = tandem_sim::World::new(scenario)?;
     let summary = Summary::of(&record);
-    let events = crate::attribution::events(&world, &record, near_contact_m);
+    let events =
+        crate::attribution::events(&world, &record, near_contact_m, &scenario.controller.ee_point);
     let faults = fault_outcomes(scenario, &record, braking_time(&world.model));
     Ok(Evaluation { record, summary, events, faults })
 }
@@ -534,6 +535,7 @@ impl Default for EventRow {
                 contact: false,
                 cause: Cause::Person,
                 robot_approach_mps: 0.0,
+                perceived_m: None,
             },
         }
     }

@@ -132,6 +132,41 @@ pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, PlotErro
     Ok(out)
 }
 
+/// The classes of what the controller perceived at a robot-caused event (upper bound of the
+/// nearest body point's clearance \[m\], label; docs/validation.md, "Contact attribution"):
+/// inside a point's ball (C12 holds its joints), within the default contact margin (C10: no
+/// motion toward the nearest pixel), within the depth the self-removal can hide in front of a
+/// link (docs/depth.md: padding 0.03 + margin 0.05 + the noise term, ≈ 0.1 m at 2 m), within ρ.
+const PERCEIVED: [(f64, &str); 4] = [
+    (0.0, "≤ 0 (inside a body point's ball: C12)"),
+    (0.04, "0–0.04 m (the default contact margin: C10)"),
+    (0.1, "0.04–0.1 m (what the self-removal can hide in front of a link)"),
+    (f64::INFINITY, "> 0.1 m"),
+];
+
+/// Robot-caused contact and near-contact cycles by what the controller perceived
+/// ([`PERCEIVED`], then "nothing within ρ or no fresh depth").
+fn perceived_table(c: &Campaign, s: &mut String) {
+    let _ = writeln!(
+        s,
+        "\n## Robot-caused events by what the controller perceived\n\nThe nearest body point's perceived clearance (`d_min`, the end-effector point left out) at each robot-caused cycle.\n\n| perceived | contact cycles | near-contact cycles |\n|---|---|---|"
+    );
+    let class = |p: Option<f64>| {
+        p.and_then(|d| PERCEIVED.iter().position(|&(up, _)| d <= up)).unwrap_or(PERCEIVED.len())
+    };
+    let labels = PERCEIVED.iter().map(|&(_, l)| l).chain(["nothing within ρ, or no fresh depth"]);
+    for (i, label) in labels.enumerate() {
+        let of = |contact: bool| {
+            c.events
+                .iter()
+                .filter(|r| r.event.cause == Cause::Robot && r.event.contact == contact)
+                .filter(|r| class(r.event.perceived_m) == i)
+                .count()
+        };
+        let _ = writeln!(s, "| {label} | {} | {} |", of(true), of(false));
+    }
+}
+
 fn opt(v: Option<f64>, scale: f64, unit: &str) -> String {
     v.map_or("—".into(), |v| format!("{:.1} {unit}", v * scale))
 }
@@ -187,6 +222,7 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
     for (k, v) in rows {
         let _ = writeln!(s, "| {k} | {v} |");
     }
+    perceived_table(c, &mut s);
     let _ = writeln!(
         s,
         "\n## Faults by kind\n\n| kind | injected | judged | late | longest reaction | longest to safe state |\n|---|---|---|---|---|---|"

@@ -73,9 +73,9 @@ fn record(scenario: &Scenario, world: &World, steps: usize, q: impl Fn(f64) -> V
     rec
 }
 
-#[test]
-fn a_robot_driven_into_a_static_box_is_robot_caused() {
-    // The box sits where the far link is with joint 1 at 45°; joint 1 turns from 0 to 45°.
+/// The robot driven into a static box: the box sits where the far link is with joint 1 at 45°;
+/// joint 1 turns from 0 to 45°.
+fn driven_into_a_box() -> (World, Record) {
     let probe = scenario("");
     let world = World::new(&probe).unwrap();
     let mut q45 = q0();
@@ -92,7 +92,13 @@ fn a_robot_driven_into_a_static_box_is_robot_caused() {
         q[0] = 45f64.to_radians() * (t / ((steps - 1) as f64 * PERIOD));
         q
     });
-    let ev = events(&world, &rec, 0.01);
+    (world, rec)
+}
+
+#[test]
+fn a_robot_driven_into_a_static_box_is_robot_caused() {
+    let (world, rec) = driven_into_a_box();
+    let ev = events(&world, &rec, 0.01, "tool_tip");
     assert!(ev.iter().any(|e| e.contact), "no contact: {ev:?}");
     assert!(ev.iter().any(|e| !e.contact), "no near contact before the contact");
     for e in &ev {
@@ -124,7 +130,7 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
     ));
     let world = World::new(&s).unwrap();
     let rec = record(&s, &world, 300, |_| q0());
-    let ev = events(&world, &rec, 0.01);
+    let ev = events(&world, &rec, 0.01, "tool_tip");
     assert!(ev.iter().filter(|e| e.contact).count() > 10, "{ev:?}");
     for e in &ev {
         assert_eq!(e.body, "thrown");
@@ -137,7 +143,7 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
         let sign = if ((t / PERIOD).round() as usize).is_multiple_of(2) { 1.0 } else { -1.0 };
         q0().iter().map(|q| q + sign * 1e-12).collect()
     });
-    let ev = events(&world, &jitter, 0.01);
+    let ev = events(&world, &jitter, 0.01, "tool_tip");
     assert!(ev.iter().filter(|e| e.contact).count() > 10, "{ev:?}");
     assert!(ev.iter().all(|e| e.cause == Cause::Person), "{ev:?}");
 }
@@ -164,7 +170,7 @@ fn an_arm_turning_inside_a_sphere_on_its_axis_is_not_the_cause() {
         q[0] = 0.5 * t;
         q
     });
-    let ev = events(&world, &rec, 0.01);
+    let ev = events(&world, &rec, 0.01, "tool_tip");
     assert!(ev.iter().filter(|e| e.contact).count() == 300, "in contact throughout: {ev:?}");
     for e in &ev {
         assert_eq!(e.cause, Cause::Person, "{e:?}");
@@ -222,4 +228,42 @@ fn a_spheres_clearance_is_its_distance_to_the_nearest_capsule_axis_less_the_radi
     let gt = truth.at(&q, 0.0);
     assert!(expected > 0.0 && expected < 0.35, "{expected}");
     assert!((gt[1] - expected).abs() < 1e-12, "ground truth {} m, elementary {expected} m", gt[1]);
+}
+
+/// Each event carries what the controller perceived: the smallest `d_min` over the body points,
+/// without the end-effector point (I10); none when nothing was within ρ (∞) or the depth was
+/// not fresh (NaN).
+#[test]
+fn an_event_carries_the_body_points_smallest_perceived_clearance() {
+    let (world, mut rec) = driven_into_a_box();
+    let np = rec.control_points.len();
+    let tip = rec.control_points.iter().position(|c| c == "tool_tip").unwrap();
+    let (a, b) = (tip.saturating_sub(2), tip.saturating_sub(1));
+    for (k, row) in rec.rows.iter_mut().enumerate() {
+        row.diag.n_points = np;
+        let d = &mut row.diag.d_min[..np];
+        match k % 3 {
+            0 => d.fill(f64::INFINITY),
+            1 => {
+                d.fill(f64::INFINITY);
+                d[a] = 0.07;
+                d[b] = 0.05;
+            }
+            _ => d.fill(f64::NAN),
+        }
+        // The tool tip perceives something nearer still: not a body point.
+        d[tip] = 0.001;
+    }
+    let cycle = |t: f64| (t / PERIOD).round() as usize;
+    let ev = events(&world, &rec, 0.01, "tool_tip");
+    assert!(ev.len() > 10, "{ev:?}");
+    for e in &ev {
+        let want = (cycle(e.t) % 3 == 1).then_some(0.05);
+        assert_eq!(e.perceived_m, want, "{e:?}");
+    }
+    // With another point named as the end-effector point, the tool tip counts.
+    let other = rec.control_points[b].clone();
+    for e in events(&world, &rec, 0.01, &other) {
+        assert_eq!(e.perceived_m, Some(0.001), "{e:?}");
+    }
 }
