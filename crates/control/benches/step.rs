@@ -1,6 +1,6 @@
-//! The controller step (docs/benchmarks.md): kinematics, the LWR4's control points' distances against
-//! a 640×480 frame with a person in view, task generation, bound shaping, both SNS levels; and
-//! the same step without the depth evaluation.
+//! The controller step (docs/benchmarks.md): kinematics, the LWR4's control points' distances
+//! against a 640×480 frame with a person in view, task generation, bound shaping, both SNS
+//! levels; and the same step without the depth evaluation.
 
 use std::hint::black_box;
 
