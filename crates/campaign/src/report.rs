@@ -144,6 +144,12 @@ const PERCEIVED: [(f64, &str); 4] = [
     (f64::INFINITY, "> 0.1 m"),
 ];
 
+/// The class of a perceived clearance: the first of [`PERCEIVED`] whose upper bound it does not
+/// exceed, or `PERCEIVED.len()` for none (nothing within ρ, or no fresh depth).
+fn perceived_class(p: Option<f64>) -> usize {
+    p.and_then(|d| PERCEIVED.iter().position(|&(up, _)| d <= up)).unwrap_or(PERCEIVED.len())
+}
+
 /// Robot-caused contact and near-contact cycles by what the controller perceived
 /// ([`PERCEIVED`], then "nothing within ρ or no fresh depth").
 fn perceived_table(c: &Campaign, s: &mut String) {
@@ -151,16 +157,13 @@ fn perceived_table(c: &Campaign, s: &mut String) {
         s,
         "\n## Robot-caused events by what the controller perceived\n\nThe nearest body point's perceived clearance (`d_min`, the end-effector point left out) at each robot-caused cycle.\n\n| perceived | contact cycles | near-contact cycles |\n|---|---|---|"
     );
-    let class = |p: Option<f64>| {
-        p.and_then(|d| PERCEIVED.iter().position(|&(up, _)| d <= up)).unwrap_or(PERCEIVED.len())
-    };
     let labels = PERCEIVED.iter().map(|&(_, l)| l).chain(["nothing within ρ, or no fresh depth"]);
     for (i, label) in labels.enumerate() {
         let of = |contact: bool| {
             c.events
                 .iter()
                 .filter(|r| r.event.cause == Cause::Robot && r.event.contact == contact)
-                .filter(|r| class(r.event.perceived_m) == i)
+                .filter(|r| perceived_class(r.event.perceived_m) == i)
                 .count()
         };
         let _ = writeln!(s, "| {label} | {} | {} |", of(true), of(false));
@@ -265,4 +268,28 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::perceived_class;
+
+    /// Each bound belongs to the class below it (`≤`), and an empty value is the last class.
+    #[test]
+    fn a_perceived_clearance_falls_in_its_class_at_the_edges() {
+        let cases = [
+            (Some(-0.02), 0),
+            (Some(0.0), 0),
+            (Some(1e-6), 1),
+            (Some(0.04), 1),
+            (Some(0.0401), 2),
+            (Some(0.1), 2),
+            (Some(0.1001), 3),
+            (Some(0.29), 3),
+            (None, 4),
+        ];
+        for (p, want) in cases {
+            assert_eq!(perceived_class(p), want, "{p:?}");
+        }
+    }
 }
