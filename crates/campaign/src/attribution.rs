@@ -47,6 +47,26 @@ pub struct Event {
     /// no body point had anything within ρ or the depth was not fresh (monitored stop). Not
     /// necessarily the same body: the depth image does not say what it sees.
     pub perceived_m: Option<f64>,
+    /// Where on the arm: the link of the robot's collision shape nearest the body.
+    pub link: String,
+    /// The body point whose ball lies nearest that site (the end-effector point left out).
+    pub point: String,
+    /// How far the site lies outside that point's ball, `‖site − p_c‖ − r_c` \[m\]; ≤ 0: inside
+    /// it, so that the point's `d_min` stands for the site; `None` without a body point.
+    pub point_gap_m: Option<f64>,
+    /// That point's perceived clearance `d_min` \[m\]; `None` as for [`Event::perceived_m`].
+    pub point_perceived_m: Option<f64>,
+}
+
+/// Where on the arm an event happens ([`GroundTruth::locate`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Location {
+    /// The link of the robot's collision shape nearest the body.
+    pub link: String,
+    /// The body point (index into the model's control points) whose ball lies nearest the
+    /// site, and how far the site lies outside that ball \[m\]; `None` when the robot has no
+    /// body point.
+    pub nearest: Option<(usize, f64)>,
 }
 
 /// Recomputes the ground truth at other configurations and times.
@@ -82,6 +102,32 @@ impl<'w> GroundTruth<'w> {
         self.world.ground_truth(&self.kin, &self.scene, &mut self.gt);
         &self.gt
     }
+
+    /// Where the robot at `q` comes nearest ground-truth column `column` at time `t`, and the
+    /// body point (any control point but `ee`) whose ball lies nearest that site; `None` when
+    /// the column measures nothing or `q` is not a configuration.
+    pub fn locate(
+        &mut self,
+        q: &[f64],
+        t: f64,
+        column: usize,
+        ee: Option<usize>,
+    ) -> Option<Location> {
+        let model = &self.world.model;
+        forward_kinematics(model, &mut self.kin, q, &self.zero).ok()?;
+        self.world.scene(t, &mut self.scene);
+        let site = self.world.nearest_site(&self.kin, &self.scene, column)?;
+        let nearest = self
+            .kin
+            .control_points()
+            .iter()
+            .zip(&model.control_points)
+            .enumerate()
+            .filter(|&(i, _)| Some(i) != ee)
+            .map(|(i, (k, c))| (i, (site.on_robot - k.p_world).norm() - c.radius))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        Some(Location { link: model.collision[site.shape].link.clone(), nearest })
+    }
 }
 
 /// The contacts and near contacts of a run (`threshold`: the near-contact clearance; `ee_point`:
@@ -108,11 +154,16 @@ pub fn events(world: &World, record: &Record, threshold: f64, ee_point: &str) ->
             .filter(|&(i, d)| Some(i) != ee && d.is_finite())
             .map(|(_, &d)| d)
             .reduce(f64::min);
+        let fresh = |d: f64| d.is_finite().then_some(d);
         for &b in &bodies {
             let d = now[b];
             if d.is_nan() || d >= threshold {
                 continue;
             }
+            let (link, nearest) = match truth.locate(&row.diag.q[..n], row.diag.t, b, ee) {
+                Some(at) => (at.link, at.nearest),
+                None => (String::new(), None),
+            };
             let (cause, approach) = match &moved {
                 Some(moved) => {
                     let before = record.gt_row(k - 1)[b];
@@ -131,6 +182,10 @@ pub fn events(world: &World, record: &Record, threshold: f64, ee_point: &str) ->
                 cause,
                 robot_approach_mps: approach,
                 perceived_m: perceived,
+                link,
+                point: nearest.map_or(String::new(), |(i, _)| record.control_points[i].clone()),
+                point_gap_m: nearest.map(|(_, gap)| gap),
+                point_perceived_m: nearest.and_then(|(i, _)| fresh(row.diag.d_min[i])),
             });
         }
     }

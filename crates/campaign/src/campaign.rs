@@ -536,6 +536,10 @@ impl Default for EventRow {
                 cause: Cause::Person,
                 robot_approach_mps: 0.0,
                 perceived_m: None,
+                link: String::new(),
+                point: String::new(),
+                point_gap_m: None,
+                point_perceived_m: None,
             },
         }
     }

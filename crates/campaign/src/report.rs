@@ -8,7 +8,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::attribution::Cause;
+use crate::attribution::{Cause, Event};
 use crate::campaign::{Campaign, MEASURES};
 
 use tandem_sim::output::plots::{PlotError, SIZE, write_png};
@@ -150,24 +150,85 @@ fn perceived_class(p: Option<f64>) -> usize {
     p.and_then(|d| PERCEIVED.iter().position(|&(up, _)| d <= up)).unwrap_or(PERCEIVED.len())
 }
 
-/// Robot-caused contact and near-contact cycles by what the controller perceived
-/// ([`PERCEIVED`], then "nothing within ρ or no fresh depth").
-fn perceived_table(c: &Campaign, s: &mut String) {
-    let _ = writeln!(
-        s,
-        "\n## Robot-caused events by what the controller perceived\n\nThe nearest body point's perceived clearance (`d_min`, the end-effector point left out) at each robot-caused cycle.\n\n| perceived | contact cycles | near-contact cycles |\n|---|---|---|"
-    );
-    let labels = PERCEIVED.iter().map(|&(_, l)| l).chain(["nothing within ρ, or no fresh depth"]);
-    for (i, label) in labels.enumerate() {
+/// A table of the robot-caused contact and near-contact cycles by class: one row per label,
+/// `class` giving an event's row (an index out of range counts in no row).
+fn class_table(
+    c: &Campaign,
+    s: &mut String,
+    head: &str,
+    labels: &[String],
+    class: impl Fn(&Event) -> usize,
+) {
+    let _ = writeln!(s, "{head}\n\n| | contact cycles | near-contact cycles |\n|---|---|---|");
+    for (i, label) in labels.iter().enumerate() {
         let of = |contact: bool| {
             c.events
                 .iter()
                 .filter(|r| r.event.cause == Cause::Robot && r.event.contact == contact)
-                .filter(|r| perceived_class(r.event.perceived_m) == i)
+                .filter(|r| class(&r.event) == i)
                 .count()
         };
         let _ = writeln!(s, "| {label} | {} | {} |", of(true), of(false));
     }
+}
+
+/// The label for events whose class is "nothing perceived".
+const NOTHING: &str = "nothing within ρ, or no fresh depth";
+
+/// Robot-caused events by what the controller perceived ([`PERCEIVED`], then [`NOTHING`]).
+fn perceived_table(c: &Campaign, s: &mut String) {
+    let labels: Vec<String> =
+        PERCEIVED.iter().map(|&(_, l)| l.to_owned()).chain([NOTHING.to_owned()]).collect();
+    class_table(
+        c,
+        s,
+        "\n## Robot-caused events by what the controller perceived\n\nThe nearest body point's perceived clearance (`d_min`, the end-effector point left out) at each robot-caused cycle.",
+        &labels,
+        |e| perceived_class(e.perceived_m),
+    );
+}
+
+/// The class of an event's site ([`Event::point_gap_m`], [`Event::point_perceived_m`]): outside
+/// every body point's ball (0), or inside the nearest one by what that point perceived
+/// (1 + [`perceived_class`]).
+fn site_class(e: &Event) -> usize {
+    match e.point_gap_m {
+        Some(gap) if gap <= 0.0 => 1 + perceived_class(e.point_perceived_m),
+        _ => 0,
+    }
+}
+
+/// Robot-caused events by where on the arm: by link (most first), and by whether the site lies
+/// inside a body point's ball and what that point perceived ([`site_class`]).
+fn site_tables(c: &Campaign, s: &mut String) {
+    let robot = c.events.iter().filter(|r| r.event.cause == Cause::Robot);
+    let mut links: Vec<(String, usize)> = Vec::new();
+    for r in robot {
+        match links.iter_mut().find(|(l, _)| *l == r.event.link) {
+            Some((_, n)) => *n += 1,
+            None => links.push((r.event.link.clone(), 1)),
+        }
+    }
+    links.sort_by(|a, b| b.1.cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    let labels: Vec<String> = links.iter().map(|(l, _)| format!("`{l}`")).collect();
+    class_table(
+        c,
+        s,
+        "\n## Robot-caused events by where on the arm\n\nThe link whose collision shape is nearest the body.",
+        &labels,
+        |e| links.iter().position(|(l, _)| *l == e.link).unwrap_or(usize::MAX),
+    );
+    let labels: Vec<String> = std::iter::once("outside every body point's ball".to_owned())
+        .chain(PERCEIVED.iter().map(|&(_, l)| format!("inside, the point perceived {l}")))
+        .chain([format!("inside, the point perceived {NOTHING}")])
+        .collect();
+    class_table(
+        c,
+        s,
+        "\nThe site (the nearest point of that shape) against the body point whose ball is nearest it, and what that point perceived.",
+        &labels,
+        site_class,
+    );
 }
 
 fn opt(v: Option<f64>, scale: f64, unit: &str) -> String {
@@ -226,6 +287,7 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         let _ = writeln!(s, "| {k} | {v} |");
     }
     perceived_table(c, &mut s);
+    site_tables(c, &mut s);
     let _ = writeln!(
         s,
         "\n## Faults by kind\n\n| kind | injected | judged | late | longest reaction | longest to safe state |\n|---|---|---|---|---|---|"
@@ -272,7 +334,8 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::perceived_class;
+    use super::{perceived_class, site_class};
+    use crate::attribution::{Cause, Event};
 
     /// Each bound belongs to the class below it (`≤`), and an empty value is the last class.
     #[test]
@@ -290,6 +353,36 @@ mod tests {
         ];
         for (p, want) in cases {
             assert_eq!(perceived_class(p), want, "{p:?}");
+        }
+    }
+
+    /// A site on a ball's surface is inside it; its class is then what the point perceived.
+    #[test]
+    fn a_site_is_inside_a_ball_up_to_its_surface() {
+        let event = |gap: Option<f64>, perceived: Option<f64>| Event {
+            t: 0.0,
+            body: "human".into(),
+            clearance_m: 0.0,
+            contact: true,
+            cause: Cause::Robot,
+            robot_approach_mps: 0.0,
+            perceived_m: None,
+            link: "l".into(),
+            point: "p".into(),
+            point_gap_m: gap,
+            point_perceived_m: perceived,
+        };
+        let cases = [
+            (None, Some(0.0), 0),
+            (Some(1e-9), Some(0.0), 0),
+            (Some(0.0), Some(0.0), 1),
+            (Some(-0.01), Some(0.04), 2),
+            (Some(-0.01), Some(0.1), 3),
+            (Some(-0.01), Some(0.2), 4),
+            (Some(-0.01), None, 5),
+        ];
+        for (gap, perceived, want) in cases {
+            assert_eq!(site_class(&event(gap, perceived)), want, "{gap:?} {perceived:?}");
         }
     }
 }

@@ -6,6 +6,7 @@
 use tandem_campaign::attribution::{Cause, GroundTruth, RESOLUTION_M, events};
 use tandem_control::Diagnostics;
 use tandem_model::{KinematicsData, forward_kinematics};
+use tandem_sim::world::{BODY_PARTS, shape_solid};
 use tandem_sim::{Record, Row, Scenario, World};
 
 const PERIOD: f64 = 0.005;
@@ -266,4 +267,57 @@ fn an_event_carries_the_body_points_smallest_perceived_clearance() {
     for e in events(&world, &rec, 0.01, &other) {
         assert_eq!(e.perceived_m, Some(0.001), "{e:?}");
     }
+}
+
+/// Each event says where on the arm: the link whose collision shape is nearest the body (that
+/// shape's separation is the event's clearance), the body point whose ball lies nearest the
+/// shape's closest point, how far outside that ball, and what that point perceived (its own
+/// `d_min`, none for ∞) — checked against a search over every shape and every point.
+#[test]
+fn an_event_says_where_on_the_arm_and_what_the_point_there_perceived() {
+    let (world, mut rec) = driven_into_a_box();
+    let np = rec.control_points.len();
+    let tip = rec.control_points.iter().position(|c| c == "tool_tip").unwrap();
+    for row in rec.rows.iter_mut() {
+        row.diag.n_points = np;
+        for (i, d) in row.diag.d_min[..np].iter_mut().enumerate() {
+            *d = if i % 4 == 1 { f64::INFINITY } else { 0.01 * i as f64 };
+        }
+    }
+    let ev = events(&world, &rec, 0.01, "tool_tip");
+    assert!(ev.iter().any(|e| e.contact), "{ev:?}");
+    let model = &world.model;
+    let n = model.dof();
+    let mut kin = KinematicsData::new(model);
+    let mut scene = Vec::new();
+    let mut inside = 0;
+    for e in &ev {
+        let k = (e.t / PERIOD).round() as usize;
+        forward_kinematics(model, &mut kin, &rec.rows[k].diag.q[..n], &vec![0.0; n]).unwrap();
+        world.scene(e.t, &mut scene);
+        let the_box = &scene[BODY_PARTS];
+        let (shape, sep) = world
+            .moving_shapes
+            .iter()
+            .map(|&i| (i, shape_solid(&kin.collision_world(model, i)).separation(the_box)))
+            .min_by(|a, b| a.1.distance.total_cmp(&b.1.distance))
+            .unwrap();
+        assert_eq!(e.link, model.collision[shape].link, "{e:?}");
+        assert!((sep.distance - e.clearance_m).abs() < 1e-12, "{e:?}");
+        let mut best = (usize::MAX, f64::INFINITY);
+        for i in (0..np).filter(|&i| i != tip) {
+            let gap = (sep.on_first - kin.control_points()[i].p_world).norm()
+                - model.control_points[i].radius;
+            if gap < best.1 {
+                best = (i, gap);
+            }
+        }
+        assert_eq!(e.point, rec.control_points[best.0], "{e:?}");
+        assert!((e.point_gap_m.unwrap() - best.1).abs() < 1e-12, "{e:?}");
+        let want = (best.0 % 4 != 1).then_some(0.01 * best.0 as f64);
+        assert_eq!(e.point_perceived_m, want, "{e:?}");
+        inside += usize::from(best.1 <= 0.0);
+    }
+    // The box sits on the far link's midpoint, which a body point's ball covers.
+    assert!(inside > 0, "{ev:?}");
 }

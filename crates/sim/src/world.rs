@@ -5,7 +5,7 @@
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use tandem_model::{KinematicsData, RobotModel, Shape};
 
-use crate::geometry::Solid;
+use crate::geometry::{Separation, Solid};
 use crate::operator::{HeadPose, Operator, PARTS};
 use crate::scenario::{ObstacleSpec, Scenario, Waypoint};
 
@@ -97,6 +97,17 @@ pub struct World {
     pub moving_shapes: Vec<usize>,
 }
 
+/// Where the robot comes nearest a body ([`World::nearest_site`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactSite {
+    /// The robot's collision shape (index into `RobotModel::collision`).
+    pub shape: usize,
+    /// The ground-truth clearance there \[m\].
+    pub distance: f64,
+    /// The closest point on the shape \[m, world\].
+    pub on_robot: Vector3<f64>,
+}
+
 /// The floor as a thin box (rendered, not counted as an obstacle).
 fn floor(z: f64) -> Solid {
     Solid::Cuboid {
@@ -170,6 +181,36 @@ impl World {
         self.operator.body().head_pose(&state, self.floor_z)
     }
 
+    /// Every pair that ground truth measures, given to `visit` as (robot collision shape,
+    /// column, separation): column 0 for the body's parts, `1 + j` for obstacle `j` (against the
+    /// shapes distal to the shoulder joint only).
+    fn each_separation(
+        &self,
+        kin: &KinematicsData,
+        scene: &[Solid],
+        mut visit: impl FnMut(usize, usize, &Separation),
+    ) {
+        for i in 0..self.model.collision.len() {
+            let rs = shape_solid(&kin.collision_world(&self.model, i));
+            for s in &scene[..BODY_PARTS] {
+                visit(i, 0, &rs.separation(s));
+            }
+            if !self.moving_shapes.contains(&i) {
+                continue;
+            }
+            for j in 0..self.obstacles.len() {
+                visit(i, j + 1, &rs.separation(&scene[BODY_PARTS + j]));
+            }
+        }
+    }
+
+    /// Whether ground-truth column `column` ([`World::ground_truth`] order) counts pair column
+    /// `pair` of [`World::each_separation`]: the person's counts the body's parts and the
+    /// `human` obstacles.
+    fn counts(&self, column: usize, pair: usize) -> bool {
+        pair == column || (column == 0 && pair > 0 && self.obstacles[pair - 1].human)
+    }
+
     /// Ground truth of the robot (its collision shapes in `kin`) against `scene` (a
     /// [`World::scene`]): `gt[0]` the person (every shape against every body part and the
     /// `human` obstacles), `gt[1 + j]` obstacle `j` (the shapes distal to the shoulder joint);
@@ -180,29 +221,42 @@ impl World {
         scene: &[Solid],
         gt: &mut [f64],
     ) -> (f64, f64) {
-        let model = &self.model;
         let (mut human, mut obstacles) = (f64::INFINITY, f64::INFINITY);
         gt.fill(f64::INFINITY);
-        for i in 0..model.collision.len() {
-            let rs = shape_solid(&kin.collision_world(model, i));
-            for s in &scene[..BODY_PARTS] {
-                human = human.min(rs.separation(s).distance);
+        self.each_separation(kin, scene, |_, pair, s| {
+            let d = s.distance;
+            if pair > 0 {
+                gt[pair] = gt[pair].min(d);
             }
-            if !self.moving_shapes.contains(&i) {
-                continue;
+            if self.counts(0, pair) {
+                human = human.min(d);
+            } else {
+                obstacles = obstacles.min(d);
             }
-            for (j, o) in self.obstacles.iter().enumerate() {
-                let d = rs.separation(&scene[BODY_PARTS + j]).distance;
-                gt[j + 1] = gt[j + 1].min(d);
-                if o.human {
-                    human = human.min(d);
-                } else {
-                    obstacles = obstacles.min(d);
-                }
-            }
-        }
+        });
         gt[0] = human;
         (human, obstacles)
+    }
+
+    /// Where the robot comes nearest ground-truth column `column` ([`World::ground_truth`]
+    /// order) in `scene`: the collision shape and the closest point on it (its axis point when
+    /// overlapping); `None` when the column measures nothing or is out of range.
+    pub fn nearest_site(
+        &self,
+        kin: &KinematicsData,
+        scene: &[Solid],
+        column: usize,
+    ) -> Option<ContactSite> {
+        if column > self.obstacles.len() {
+            return None;
+        }
+        let mut best: Option<ContactSite> = None;
+        self.each_separation(kin, scene, |shape, pair, s| {
+            if self.counts(column, pair) && best.as_ref().is_none_or(|b| s.distance < b.distance) {
+                best = Some(ContactSite { shape, distance: s.distance, on_robot: s.on_first });
+            }
+        });
+        best
     }
 
     /// Whether the operator or an obstacle moves at `t`.
