@@ -67,8 +67,9 @@ fn smoke_1_e000008() {
     check("smoke-1-e000008");
 }
 
+/// Fixed by the Panda's wrist point and larger `forearm_4` (docs/equations.md C13): robot-caused
+/// contacts with a moving sphere.
 #[test]
-#[ignore = "known failure: robot-caused contacts with a moving sphere (docs/validation.md, Findings)"]
 fn smoke_1_e000009() {
     check("smoke-1-e000009");
 }

@@ -377,3 +377,86 @@ fn every_control_point_covers_the_housing_it_sits_in() {
         }
     }
 }
+
+/// How far (m) each moving collision shape's surface gets outside every body point's ball at
+/// the tested configurations, per robot and link (the shapes after the shoulder joint, as the
+/// ground truth measures against obstacles; the tool tip is the end-effector point, I10).
+fn coverage_gaps(model: &RobotModel) -> Vec<(String, f64)> {
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for q in configurations(model) {
+        let data = kinematics(model, &q);
+        for (i, c) in model.collision.iter().enumerate() {
+            if c.body <= model.shoulder_joint {
+                continue;
+            }
+            let (a, b, r) = data.collision_world(model, i).segment();
+            let axis = b - a;
+            let along = Unit::try_new(axis, 1e-12).map_or(Vector3::z(), |u| u.into_inner());
+            let e1 = along.cross(&if along.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() });
+            let e1 = e1.normalize();
+            let e2 = along.cross(&e1);
+            let mut worst: f64 = f64::NEG_INFINITY;
+            // Rings along the axis, then on each end cap at 30° and 60° from the axis and its
+            // pole.
+            let rings = (0..=20).map(|k| (a + axis * (k as f64 / 20.0), 0.0));
+            let caps = [(a, -1.0), (b, 1.0)].into_iter().flat_map(|(end, sign)| {
+                [30f64, 60.0, 90.0].map(|deg| (end, sign * deg.to_radians()))
+            });
+            for (centre, tilt) in rings.chain(caps) {
+                for m in 0..24 {
+                    let th = m as f64 * std::f64::consts::TAU / 24.0;
+                    let ring = e1 * th.cos() + e2 * th.sin();
+                    let dir = ring * tilt.cos() + along * tilt.sin();
+                    let p = centre + dir * r;
+                    let gap = model
+                        .control_points
+                        .iter()
+                        .zip(data.control_points())
+                        .filter(|(cp, _)| cp.name != "tool_tip")
+                        .map(|(cp, at)| (p.coords - at.p_world).norm() - cp.radius)
+                        .fold(f64::INFINITY, f64::min);
+                    worst = worst.max(gap);
+                }
+            }
+            match out.iter_mut().find(|(l, _)| *l == c.link) {
+                Some((_, w)) => *w = w.max(worst),
+                None => out.push((c.link.clone(), worst)),
+            }
+        }
+    }
+    out
+}
+
+/// How far (m) a moving shape's surface may lie outside every body point's ball: the balls
+/// along a link leave up to this between them (the Panda's link 5: 2.0 cm), which the
+/// neighbouring points perceive that much later than their own surface (docs/robot-description.md,
+/// "Coverage"). Wider is a hole: a part of the arm that no body bound stands for.
+const BETWEEN_BALLS_M: f64 = 0.025;
+
+/// The body points' balls cover the arm that moves: on every collision shape after the
+/// shoulder joint (its cylinder and its end caps), no surface point lies more than
+/// [`BETWEEN_BALLS_M`] outside every ball, at the zero pose and 12 random configurations. Not
+/// the tool (the flange capsules that carry it: the end-effector point's repulsion (16) and
+/// the pointing task own it) and not yet the open findings, the three arms' shoulder housings
+/// on link 2 (9.9, 10.4 and 7.9 cm; turned about axes that pass through them;
+/// docs/robot-description.md). It fails on the Panda's points before C13's wrist point and
+/// larger `forearm_4` (link 6: 5.6 cm, link 7: more than 8 cm).
+#[test]
+fn the_body_points_cover_the_moving_arm() {
+    let tool = ["lwr4/lwr4_flange", "iiwa14/iiwa14_flange"];
+    let open = ["lwr4/lwr4_link_2", "iiwa14/iiwa14_link_2", "panda/panda_link_2"];
+    for name in ["lwr4", "iiwa14", "panda"] {
+        let model = RobotModel::builtin(name).unwrap();
+        for (link, gap) in coverage_gaps(&model) {
+            let id = format!("{name}/{link}");
+            if tool.contains(&id.as_str()) {
+                continue;
+            }
+            if open.contains(&id.as_str()) {
+                assert!(gap > BETWEEN_BALLS_M, "{id} is covered now: take it off the open list");
+                continue;
+            }
+            assert!(gap <= BETWEEN_BALLS_M, "{id}: {gap:.4} m of its surface outside every ball");
+        }
+    }
+}
