@@ -1,6 +1,7 @@
 //! Benchmarks of the simulator's budget (docs/benchmarks.md, "Simulator"): rendering one
 //! 640×480 frame of experiment 1's scene, the robot's removal from it, and one cycle of ground
-//! truth (every robot shape against every body part and obstacle).
+//! truth (`World::ground_truth`: every robot shape against every body part, the moving ones
+//! against every obstacle).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use tandem_depth::{Capsule, DepthImage, FrameProcessor, ProcessingParams};
@@ -49,16 +50,9 @@ fn bench(c: &mut Criterion) {
     });
     let mut full = Vec::new();
     world.scene(33.5, &mut full);
+    let mut gt = vec![0.0; 1 + world.obstacles.len()];
     c.bench_function("ground_truth_cycle_experiment_1", |b| {
-        b.iter(|| {
-            let mut d = f64::INFINITY;
-            for r in &robot {
-                for s in &full {
-                    d = d.min(r.separation(s).distance);
-                }
-            }
-            d
-        })
+        b.iter(|| world.ground_truth(&kin, &full, &mut gt))
     });
 }
 
