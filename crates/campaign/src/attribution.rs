@@ -93,14 +93,22 @@ impl<'w> GroundTruth<'w> {
     /// The clearances ([`World::ground_truth`] order: person, then every obstacle) with the
     /// robot at `q` and the world at time `t`.
     pub fn at(&mut self, q: &[f64], t: f64) -> &[f64] {
-        let model = &self.world.model;
-        if forward_kinematics(model, &mut self.kin, q, &self.zero).is_err() {
+        if !self.place(q, t) {
             self.gt.fill(f64::NAN);
             return &self.gt;
         }
-        self.world.scene(t, &mut self.scene);
         self.world.ground_truth(&self.kin, &self.scene, &mut self.gt);
         &self.gt
+    }
+
+    /// The robot at `q` and the world at `t` in `kin` and `scene`; false when `q` is not a
+    /// configuration of the robot.
+    fn place(&mut self, q: &[f64], t: f64) -> bool {
+        if forward_kinematics(&self.world.model, &mut self.kin, q, &self.zero).is_err() {
+            return false;
+        }
+        self.world.scene(t, &mut self.scene);
+        true
     }
 
     /// Where the robot at `q` comes nearest ground-truth column `column` at time `t`, and the
@@ -113,9 +121,10 @@ impl<'w> GroundTruth<'w> {
         column: usize,
         ee: Option<usize>,
     ) -> Option<Location> {
+        if !self.place(q, t) {
+            return None;
+        }
         let model = &self.world.model;
-        forward_kinematics(model, &mut self.kin, q, &self.zero).ok()?;
-        self.world.scene(t, &mut self.scene);
         let site = self.world.nearest_site(&self.kin, &self.scene, column)?;
         let nearest = self
             .kin

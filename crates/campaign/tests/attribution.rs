@@ -6,6 +6,7 @@
 use tandem_campaign::attribution::{Cause, GroundTruth, RESOLUTION_M, events};
 use tandem_control::Diagnostics;
 use tandem_model::{KinematicsData, forward_kinematics};
+use tandem_sim::geometry::Solid;
 use tandem_sim::world::{BODY_PARTS, shape_solid};
 use tandem_sim::{Record, Row, Scenario, World};
 
@@ -320,4 +321,71 @@ fn an_event_says_where_on_the_arm_and_what_the_point_there_perceived() {
     }
     // The box sits on the far link's midpoint, which a body point's ball covers.
     assert!(inside > 0, "{ev:?}");
+    // The end-effector point is never the one that stands for a site: named as such, the point
+    // reported most often is left out.
+    let most = ev
+        .iter()
+        .map(|e| e.point.clone())
+        .max_by_key(|p| ev.iter().filter(|e| e.point == *p).count());
+    let most = most.unwrap();
+    for e in events(&world, &rec, 0.01, &most) {
+        assert_ne!(e.point, most, "{e:?}");
+    }
+}
+
+/// Where the robot comes nearest a column is where its clearance is: the site's distance is the
+/// ground truth of that column at every tested configuration — the person's counting the body's
+/// parts and the `human` obstacles, an obstacle's only itself — and a column past the last
+/// obstacle has none.
+#[test]
+fn the_nearest_site_is_where_the_ground_truth_is() {
+    let probe = scenario("");
+    let world = World::new(&probe).unwrap();
+    let c = far_link_point(&world, &q0());
+    let s = scenario(&format!(
+        "[[obstacle]]\nname = \"ball\"\nsphere = {{ center = [{}, {}, {}], radius = 0.05 }}\n\
+         [[obstacle]]\nname = \"hand\"\nhuman = true\nsphere = {{ center = [{}, {}, {}], radius = 0.04 }}\n",
+        c[0],
+        c[1],
+        c[2] + 0.3,
+        c[0] + 0.25,
+        c[1],
+        c[2]
+    ));
+    let world = World::new(&s).unwrap();
+    let model = &world.model;
+    let n = model.dof();
+    let mut truth = GroundTruth::new(&world);
+    let mut kin = KinematicsData::new(model);
+    let mut scene = Vec::new();
+    let mut hand_nearer = 0;
+    for k in 0..12 {
+        let mut q = q0();
+        q[0] = (k as f64 * 7.0 - 40.0).to_radians();
+        q[3] = (60.0 + k as f64 * 4.0).to_radians();
+        let gt = truth.at(&q, 0.0).to_vec();
+        forward_kinematics(model, &mut kin, &q, &vec![0.0; n]).unwrap();
+        world.scene(0.0, &mut scene);
+        for (column, want) in gt.iter().enumerate() {
+            let site = world.nearest_site(&kin, &scene, column).unwrap();
+            assert!((site.distance - want).abs() < 1e-12, "column {column}: {site:?}, {want}");
+            // The site is on the shape it names: that shape's own separation from the column's
+            // bodies is the distance.
+            let on = shape_solid(&kin.collision_world(model, site.shape));
+            let bodies: Vec<&Solid> = match column {
+                0 => scene[..BODY_PARTS].iter().chain([&scene[BODY_PARTS + 1]]).collect(),
+                j => vec![&scene[BODY_PARTS + j - 1]],
+            };
+            let d = bodies.iter().map(|b| on.separation(b).distance).fold(f64::INFINITY, f64::min);
+            assert!((d - site.distance).abs() < 1e-12, "column {column}: {site:?}, {d}");
+        }
+        // The person's column counts the human obstacle: it is the hand's clearance whenever
+        // the hand is nearer than the operator, who stands 3 m away.
+        if gt[2] < 1.0 {
+            assert_eq!(gt[0], gt[2], "q = {q:?}");
+            hand_nearer += 1;
+        }
+        assert!(world.nearest_site(&kin, &scene, gt.len()).is_none());
+    }
+    assert!(hand_nearer > 0);
 }

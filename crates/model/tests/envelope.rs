@@ -385,42 +385,26 @@ fn coverage_gaps(model: &RobotModel) -> Vec<(String, f64)> {
     let mut out: Vec<(String, f64)> = Vec::new();
     for q in configurations(model) {
         let data = kinematics(model, &q);
-        for (i, c) in model.collision.iter().enumerate() {
-            if c.body <= model.shoulder_joint {
+        for (link, body, solid) in model_world(model, &data) {
+            if body <= model.shoulder_joint {
                 continue;
             }
-            let (a, b, r) = data.collision_world(model, i).segment();
-            let axis = b - a;
-            let along = Unit::try_new(axis, 1e-12).map_or(Vector3::z(), |u| u.into_inner());
-            let e1 = along.cross(&if along.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() });
-            let e1 = e1.normalize();
-            let e2 = along.cross(&e1);
-            let mut worst: f64 = f64::NEG_INFINITY;
-            // Rings along the axis, then on each end cap at 30° and 60° from the axis and its
-            // pole.
-            let rings = (0..=20).map(|k| (a + axis * (k as f64 / 20.0), 0.0));
-            let caps = [(a, -1.0), (b, 1.0)].into_iter().flat_map(|(end, sign)| {
-                [30f64, 60.0, 90.0].map(|deg| (end, sign * deg.to_radians()))
-            });
-            for (centre, tilt) in rings.chain(caps) {
-                for m in 0..24 {
-                    let th = m as f64 * std::f64::consts::TAU / 24.0;
-                    let ring = e1 * th.cos() + e2 * th.sin();
-                    let dir = ring * tilt.cos() + along * tilt.sin();
-                    let p = centre + dir * r;
-                    let gap = model
+            let worst = solid
+                .surface()
+                .iter()
+                .map(|p| {
+                    model
                         .control_points
                         .iter()
                         .zip(data.control_points())
                         .filter(|(cp, _)| cp.name != "tool_tip")
                         .map(|(cp, at)| (p.coords - at.p_world).norm() - cp.radius)
-                        .fold(f64::INFINITY, f64::min);
-                    worst = worst.max(gap);
-                }
-            }
-            match out.iter_mut().find(|(l, _)| *l == c.link) {
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .fold(f64::NEG_INFINITY, f64::max);
+            match out.iter_mut().find(|(l, _)| *l == link) {
                 Some((_, w)) => *w = w.max(worst),
-                None => out.push((c.link.clone(), worst)),
+                None => out.push((link, worst)),
             }
         }
     }
@@ -428,7 +412,7 @@ fn coverage_gaps(model: &RobotModel) -> Vec<(String, f64)> {
 }
 
 /// How far (m) a moving shape's surface may lie outside every body point's ball: the balls
-/// along a link leave up to this between them (the Panda's link 5: 2.0 cm), which the
+/// along a link leave up to this between them (the Panda's links 5 and 7: 2.1 cm), which the
 /// neighbouring points perceive that much later than their own surface (docs/robot-description.md,
 /// "Coverage"). Wider is a hole: a part of the arm that no body bound stands for.
 const BETWEEN_BALLS_M: f64 = 0.025;
