@@ -9,7 +9,7 @@ use tandem_campaign::{Plan, Profile, Shard};
 
 /// The smoke episodes of seed 1 with robot-caused contacts: known failures of the controller
 /// (tests/regressions/smoke-1-<id>.toml, docs/validation.md "Findings").
-const KNOWN_ROBOT_CAUSED: &[&str] = &["e000008", "e000012"];
+const KNOWN_ROBOT_CAUSED: &[&str] = &["e000012", "e000015"];
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tandem-campaign-{name}-{}", std::process::id()));

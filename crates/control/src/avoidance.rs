@@ -51,8 +51,10 @@ impl RiskBounds {
         }
     }
 
-    /// Holds in both directions every joint that moves a control point (column norm above
-    /// `epsilon`) and is not moving it away from `u_min` at velocity `qd` (C12).
+    /// Holds in both directions every joint that moves the arm where a body is inside a control
+    /// point's ball (`columns`: the arm's velocity there per unit joint speed, norm above
+    /// `epsilon`) unless it moves it away from `u_min` at velocity `qd` by more than `epsilon`
+    /// per unit joint speed (C12): a turn that only slides the arm along the body is held.
     pub fn freeze_point(
         &mut self,
         jacobian: &[Vector3<f64>],
@@ -61,7 +63,7 @@ impl RiskBounds {
         epsilon: f64,
     ) {
         for (i, (column, v)) in jacobian.iter().zip(qd).enumerate() {
-            if column.norm() > epsilon && column.dot(u_min) * v >= 0.0 {
+            if column.norm() > epsilon && column.dot(u_min) * v >= -epsilon * v.abs() {
                 self.scale_positive[i] = 0.0;
                 self.scale_negative[i] = 0.0;
             }

@@ -135,6 +135,8 @@ pub struct Controller {
     depth_points: Vec<Ball>,
     distances: Vec<PointDistance>,
     ee_point: usize,
+    /// `ControlPoint::moved_by` of each control point (C12).
+    moved_by: Vec<usize>,
     risk: RiskBounds,
     // State.
     head: HeadFilter,
@@ -218,6 +220,7 @@ impl Controller {
             depth_points: vec![Ball { p_world: Vector3::zeros(), radius: 0.0 }; ncp],
             distances: vec![PointDistance::default(); ncp],
             ee_point,
+            moved_by: model.control_points.iter().map(|c| c.moved_by()).collect(),
             risk: RiskBounds::default(),
             head: HeadFilter::default(),
             requested_mode,
@@ -594,9 +597,12 @@ impl Controller {
                     // C10: at the contact margin no motion toward the obstacle is left.
                     let touching = pd.d_min.is_some_and(|d| d <= self.params.contact_margin);
                     // C12: with something inside the point's ball, no motion of it but away.
-                    if pd.d_min.is_some_and(|d| d <= 0.0) {
+                    if let (Some(d), Some(body)) = (pd.d_min, pd.nearest)
+                        && d <= 0.0
+                    {
+                        let columns = self.columns_at(i, &body);
                         let eps = self.params.influence_epsilon;
-                        self.risk.freeze_point(jac, &u, &qd[..n], eps);
+                        self.risk.freeze_point(&columns[..n], &u, &qd[..n], eps);
                     }
                     let risk = if touching { 1.0 } else { pd.risk };
                     self.risk.add_point(jac, &u, risk, self.params.influence_epsilon);
@@ -623,6 +629,30 @@ impl Controller {
                 BoxStatus::BadInput => *status |= StepStatus::BAD_ROBOT_STATE,
             }
         }
+    }
+
+    /// The arm's velocity at `body` (a perceived obstacle point inside control point `i`'s
+    /// ball) per unit speed of each joint (C12): a joint before the point's link moves the
+    /// link, and the ball with it, rigidly; a revolute joint after it whose origin lies inside
+    /// the ball turns the links that start there; other joints move nothing there.
+    fn columns_at(&self, i: usize, body: &Vector3<f64>) -> [Vector3<f64>; MAX_DOF] {
+        let point = &self.kin.control_points()[i];
+        let (radius, moved_by) = (self.model.control_points[i].radius, self.moved_by[i]);
+        let mut out = [Vector3::zeros(); MAX_DOF];
+        for (j, (column, joint)) in out.iter_mut().zip(&self.model.joints).enumerate() {
+            let (e, o) = (self.kin.joint_axis(j), self.kin.joint_origin(j));
+            let revolute = joint.kind == JointKind::Revolute;
+            *column = if j < moved_by && revolute {
+                point.jacobian[j] + e.cross(&(body - point.p_world))
+            } else if j < moved_by {
+                point.jacobian[j]
+            } else if revolute && (o - point.p_world).norm() < radius {
+                e.cross(&(body - o))
+            } else {
+                Vector3::zeros()
+            };
+        }
+        out
     }
 
     /// Every joint's acceleration box (24) at `(q, q̇)` within the velocity bounds `v`.

@@ -191,3 +191,155 @@ fn segment_distance(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>) -> f64
     let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
     (p - (a + ab * t)).norm()
 }
+
+/// The exact clearance between a sphere and the robot's collision shapes at `q`.
+fn shape_clearance(model: &RobotModel, q: &[f64], centre: &Vector3<f64>, radius: f64) -> f64 {
+    let mut kin = KinematicsData::new(model);
+    forward_kinematics(model, &mut kin, q, &vec![0.0; q.len()]).unwrap();
+    (0..model.collision.len())
+        .map(|i| {
+            let (a, b, r) = kin.collision_world(model, i).segment();
+            segment_distance(centre, &a.coords, &b.coords) - r - radius
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// C12 on the whole ball (docs/equations.md): a body inside the ball of the LWR4's elbow point
+/// (`upper_arm_4`, on the axes of joints 3, 4 and 5) or its wrist point (`forearm_4`, on those
+/// of joints 5, 6 and 7) is turned into by no joint, although no column of those joints moves
+/// the point. From random starts with the task pulling the arm, a sphere
+/// 3 cm inside the ball (not touching the links) never comes closer to the robot's collision
+/// shapes than at the start. (With C12 judging the ball's centre only, joints 3–5 went on
+/// turning the links at the elbow into it.)
+#[test]
+fn a_body_inside_a_ball_on_a_joint_axis_is_not_turned_into() {
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let params = ControllerParams::default();
+    let camera = workspace_camera();
+    for name in ["upper_arm_4", "forearm_4"] {
+        a_body_inside_the_ball_is_not_turned_into(&model, &params, &camera, name);
+    }
+}
+
+fn a_body_inside_the_ball_is_not_turned_into(
+    model: &RobotModel,
+    params: &ControllerParams,
+    camera: &tandem_depth::Camera,
+    name: &str,
+) {
+    let point = model.control_points.iter().position(|c| c.name == name).unwrap();
+    const RADIUS: f64 = 0.04;
+    let mut rng = Rng(77);
+    let mut cases = 0;
+    for _ in 0..500 {
+        if cases == 6 {
+            return;
+        }
+        let q_t = random_q(model, &mut rng, 0.2);
+        let Some(pose) = reachable_head(model, &q_t, params.d, params.theta_d_deg.to_radians())
+        else {
+            continue;
+        };
+        let q0: Vec<f64> = q_t.iter().map(|q| q + rng.uniform(-0.4, 0.4)).collect();
+        let Some((centre, start)) = body_inside_the_ball(model, camera, &q0, point, RADIUS) else {
+            continue;
+        };
+        cases += 1;
+        let frame = frame_of(camera, &[Capsule::sphere(centre, RADIUS)]);
+        let frames = [&frame];
+        let mut lp = Loop::new(model.clone(), params.clone(), depth_perception(camera), &q0);
+        let mut closest = start;
+        for _ in 0..800 {
+            let h = head(lp.t, pose.0, pose.1);
+            lp.cycle(Some(&h), Some(DepthInput { frames: &frames, stamp: lp.t }));
+            assert!(lp.ctl.diagnostics().d_min[point] <= 0.0, "the body is inside the ball");
+            closest = closest.min(shape_clearance(model, &lp.q, &centre, RADIUS));
+        }
+        eprintln!(
+            "{name} case {cases}: clearance {start:.4} m at the start, closest {closest:.4} m"
+        );
+        assert!(closest >= start - 1e-9, "{name} case {cases}: from {start} to {closest}");
+        assert_eq!(lp.violations, [0, 0, 0]);
+    }
+    panic!("{name}: {cases} starts of 500 leave room for the body inside the ball");
+}
+
+/// A sphere of `radius` 3 cm inside the ball of control point `point` at `q`, toward the
+/// camera, in the direction (of 26) with the most room to the links: its centre and its exact
+/// clearance to the collision shapes, if that is at least 5 mm.
+fn body_inside_the_ball(
+    model: &RobotModel,
+    camera: &tandem_depth::Camera,
+    q: &[f64],
+    point: usize,
+    radius: f64,
+) -> Option<(Vector3<f64>, f64)> {
+    let mut kin = KinematicsData::new(model);
+    forward_kinematics(model, &mut kin, q, &vec![0.0; q.len()]).unwrap();
+    let c = kin.control_points()[point].p_world;
+    let ball = model.control_points[point].radius;
+    let to_camera = (camera.p_cam_in_world() - c).normalize();
+    (0..27)
+        .filter(|&k| k != 13)
+        .map(|k| {
+            Vector3::new((k % 3) as f64 - 1.0, ((k / 3) % 3) as f64 - 1.0, (k / 9) as f64 - 1.0)
+        })
+        .map(|d| d.normalize())
+        .filter(|d| d.dot(&to_camera) > 0.0)
+        .map(|d| {
+            let centre = c + d * (ball + radius - 0.03);
+            (centre, shape_clearance(model, q, &centre, radius))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|(_, clearance)| *clearance >= 0.005)
+}
+
+/// C12 at the body, for a joint before the point's link: the LWR4's joint 3 turns the elbow's
+/// ball about an axis through its centre (its column for `upper_arm_4` is 0), so it slides the
+/// arm at a body inside that ball along it. Started at ±0.3 rad/s with such a body, it is held
+/// in both directions. (Judged at the centre, it was held in neither.) Starts where another
+/// point perceives the body within the contact margin, and so may bound the joint too, or where
+/// the body lies within 1 cm of the joint's axis, are passed over.
+#[test]
+fn a_joint_turning_the_ball_about_its_centre_is_held() {
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let params = ControllerParams::default();
+    let camera = workspace_camera();
+    let elbow = model.control_points.iter().position(|c| c.name == "upper_arm_4").unwrap();
+    const RADIUS: f64 = 0.04;
+    let mut rng = Rng(91);
+    let mut cases = 0;
+    'start: for _ in 0..500 {
+        let q0 = random_q(&model, &mut rng, 0.2);
+        let Some((centre, _)) = body_inside_the_ball(&model, &camera, &q0, elbow, RADIUS) else {
+            continue;
+        };
+        let frame = frame_of(&camera, &[Capsule::sphere(centre, RADIUS)]);
+        let frames = [&frame];
+        let (p_t, _, _) = tool(&model, &q0);
+        let looking = head(0.0, p_t + Vector3::new(0.3, 0.0, 0.0), looking_along(&-Vector3::x()));
+        for speed in [0.3, -0.3] {
+            let mut lp = Loop::new(model.clone(), params.clone(), depth_perception(&camera), &q0);
+            lp.qd[2] = speed;
+            lp.cycle(Some(&looking), Some(DepthInput { frames: &frames, stamp: 0.0 }));
+            let d = lp.ctl.diagnostics();
+            assert!(d.d_min[elbow] <= 0.0, "the body is inside the ball");
+            if (0..d.n_points).any(|i| i != elbow && d.d_min[i] <= params.contact_margin) {
+                continue 'start;
+            }
+            let kin = lp.ctl.kinematics();
+            let body = d.nearest[elbow].unwrap();
+            let (e, o) = (kin.joint_axis(2), kin.joint_origin(2));
+            if e.cross(&(body - o)).norm() < 0.01 {
+                continue 'start;
+            }
+            assert!(kin.control_points()[elbow].jacobian[2].norm() < 1e-9, "on the joint's axis");
+            assert_eq!((d.v_lower[2], d.v_upper[2]), (0.0, 0.0), "joint 3 at {speed} rad/s");
+        }
+        cases += 1;
+        if cases == 6 {
+            return;
+        }
+    }
+    panic!("{cases} starts of 500 leave room for the body inside the ball");
+}

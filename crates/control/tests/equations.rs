@@ -178,22 +178,31 @@ fn risk_bounds_reduce_only_the_directions_toward_the_obstacle() {
 }
 
 /// C12: a point with something inside its ball holds, in both directions, every joint that
-/// moves it and is not already moving it away; a joint moving it away keeps its bounds, and a
-/// joint that does not move it (column below ε) is left alone.
+/// moves the arm there and is not already moving it away by more than ε per unit speed; a joint
+/// moving it away keeps its bounds, and a joint that does not move it (column below ε) is left
+/// alone.
 #[test]
 fn an_overlapped_point_holds_the_joints_not_moving_it_away() {
     let mut b = RiskBounds::default();
-    let jac =
-        [v(1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.0, 1.0, 0.0), v(0.0, 0.0, 0.0), v(-1.0, 0.0, 0.0)];
+    let jac = [
+        v(1.0, 0.0, 0.0),
+        v(1.0, 0.0, 0.0),
+        v(0.0, 1.0, 0.0),
+        v(0.0, 0.0, 0.0),
+        v(-1.0, 0.0, 0.0),
+        v(-1e-4, 1.0, 0.0),
+    ];
     // Obstacle along +x. Joint 0 moves the point toward it, joint 1 away (−x at q̇ < 0),
-    // joint 2 along it (tangential), joint 3 not at all, joint 4 at rest.
-    let qd = [0.5, -0.5, 0.3, 0.7, 0.0];
+    // joint 2 along it (tangential), joint 3 not at all, joint 4 at rest, joint 5 along it and
+    // away by less than ε per unit speed.
+    let qd = [0.5, -0.5, 0.3, 0.7, 0.0, 0.6];
     b.freeze_point(&jac, &v(1.0, 0.0, 0.0), &qd, 1e-3);
     assert_eq!((b.scale_positive[0], b.scale_negative[0]), (0.0, 0.0), "toward: held");
     assert_eq!((b.scale_positive[1], b.scale_negative[1]), (1.0, 1.0), "away: free");
     assert_eq!((b.scale_positive[2], b.scale_negative[2]), (0.0, 0.0), "tangential: held");
     assert_eq!((b.scale_positive[3], b.scale_negative[3]), (1.0, 1.0), "no influence");
     assert_eq!((b.scale_positive[4], b.scale_negative[4]), (0.0, 0.0), "at rest: held");
+    assert_eq!((b.scale_positive[5], b.scale_negative[5]), (0.0, 0.0), "sliding: held");
     assert_eq!(b.velocity_bounds(0, 2.0), (-0.0, 0.0));
 }
 

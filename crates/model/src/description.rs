@@ -154,6 +154,20 @@ pub struct ControlPoint {
     pub radius: f64,
 }
 
+impl ControlPoint {
+    /// How many leading joints move the point: joints `0..k` have a position Jacobian column,
+    /// the others none (a point fixed to body `k`; between two joint origins, the later one's
+    /// body, or the single origin's at `fraction` 0 or 1).
+    pub fn moved_by(&self) -> usize {
+        match self.location {
+            PointLocation::OnBody { body, .. } => body,
+            PointLocation::BetweenJoints { from, fraction: 0.0, .. } => from,
+            PointLocation::BetweenJoints { to, fraction: 1.0, .. } => to,
+            PointLocation::BetweenJoints { from, to, .. } => from.max(to),
+        }
+    }
+}
+
 /// The immutable description of a serial arm. Build it with [`RobotModel::builtin`],
 /// [`RobotModel::load`] or [`RobotModel::from_urdf_str`]; evaluate it with
 /// [`crate::forward_kinematics`].

@@ -5,7 +5,8 @@
 use nalgebra::{Matrix3, Vector3};
 use proptest::prelude::*;
 use tandem_model::{
-    ChainSpec, FrameKinematics, KinematicsData, PointKinematics, RobotModel, forward_kinematics,
+    ChainSpec, FrameKinematics, KinematicsData, PointKinematics, PointLocation, RobotModel,
+    forward_kinematics,
 };
 
 const H: f64 = 1e-6;
@@ -202,6 +203,43 @@ proptest! {
             let mut f = FrameKinematics::default();
             eval.data.frame(&eval.model, eval.model.ee_frame, &Vector3::zeros(), &mut f);
             prop_assert_eq!(f, *eval.data.ee());
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, .. ProptestConfig::default() })]
+
+    /// `ControlPoint::moved_by` (docs/equations.md, C12) against the positions themselves: a
+    /// large motion of any later joint leaves the point where it is, and the last joint it
+    /// counts moves it — or has on its axis the point (or, between two joint origins, the later
+    /// origin).
+    #[test]
+    fn moved_by_counts_the_joints_that_move_a_point(u in proptest::collection::vec(0.0f64..1.0, 16), step in 0.3f64..1.5) {
+        for model in models() {
+            let (q, qd) = random_state(&model, &u);
+            let mut eval = Eval { data: KinematicsData::new(&model), model: model.clone() };
+            for (i, cp) in model.control_points.iter().enumerate() {
+                let k = cp.moved_by();
+                prop_assert!(k >= 1 && k <= model.dof(), "{}: moved by {k}", cp.name);
+                let p = eval.at(&q, &qd).control_points()[i].p_world;
+                for j in k..model.dof() {
+                    let moved = eval.at(&shifted(&q, &unit(model.dof(), j), step), &qd).control_points()[i].p_world;
+                    prop_assert!((moved - p).norm() < 1e-12, "{}: joint {j} moves it", cp.name);
+                }
+                let j = k - 1;
+                let moved = eval.at(&shifted(&q, &unit(model.dof(), j), step), &qd).control_points()[i].p_world;
+                let data = eval.at(&q, &qd);
+                let (e, o) = (data.joint_axis(j), data.joint_origin(j));
+                let off_axis = |x: Vector3<f64>| ((x - o) - e * (x - o).dot(&e)).norm();
+                // Between two origins the point moves with the later one, which may sit on
+                // the last joint's axis while the point does not.
+                let anchor = match cp.location {
+                    PointLocation::BetweenJoints { from, to, .. } => data.joint_origin(from.max(to)),
+                    PointLocation::OnBody { .. } => p,
+                };
+                prop_assert!((moved - p).norm() > 1e-6 || off_axis(p) < 1e-9 || off_axis(anchor) < 1e-9, "{}: joint {j} neither moves it nor has it on its axis", cp.name);
+            }
         }
     }
 }
