@@ -506,8 +506,10 @@ impl Campaign {
             }
         };
         files.extend(plots.iter().flat_map(|(_, s)| [format!("{s}.png"), format!("{s}.svg")]));
-        put("report.md", report::markdown(self, &plots))?;
-        files.push("report.md".into());
+        let markdown = report::markdown(self, &plots);
+        put("report.html", report::html(&markdown))?;
+        put("report.md", markdown)?;
+        files.extend(["report.md".into(), "report.html".into()]);
         Ok(files)
     }
 }

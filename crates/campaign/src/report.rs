@@ -332,10 +332,37 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
     s
 }
 
+/// `report.md` as a page that opens in any browser (`report.html`): the same text, tables and
+/// plots, rendered by pulldown-cmark (CommonMark with tables).
+pub fn html(markdown: &str) -> String {
+    let parser = pulldown_cmark::Parser::new_ext(markdown, pulldown_cmark::Options::ENABLE_TABLES);
+    let mut body = String::new();
+    pulldown_cmark::html::push_html(&mut body, parser);
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>Tandem validation campaign</title>\n<style>{HTML_STYLE}</style>\n</head>\n<body>\n{body}</body>\n</html>\n"
+    )
+}
+
+const HTML_STYLE: &str = "body{font-family:sans-serif;max-width:64em;margin:2em auto;padding:0 1em}\
+    table{border-collapse:collapse}th,td{border:1px solid #bbb;padding:.2em .5em;text-align:left}\
+    img{max-width:100%}";
+
 #[cfg(test)]
 mod tests {
-    use super::{perceived_class, site_class};
+    use super::{html, perceived_class, site_class};
     use crate::attribution::{Cause, Event};
+
+    /// The page carries the report's tables, code and plots as HTML elements.
+    #[test]
+    fn the_html_report_renders_tables_and_plots() {
+        let page = html("# T\n\n| total | value |\n|---|---|\n| `a` | 1 |\n\n![plot](p.png)\n");
+        assert!(page.starts_with("<!DOCTYPE html>"));
+        assert!(page.contains("<h1>T</h1>"));
+        assert!(page.contains("<th>total</th>"));
+        assert!(page.contains("<td><code>a</code></td>"));
+        assert!(page.contains("<img src=\"p.png\" alt=\"plot\" />"));
+        assert!(page.trim_end().ends_with("</html>"));
+    }
 
     /// Each bound belongs to the class below it (`≤`), and an empty value is the last class.
     #[test]

@@ -85,6 +85,10 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
     for f in ["campaign.json", "episodes.csv", "events.csv", "faults.csv", "report.md"] {
         assert!(whole.join(f).exists(), "{f}");
     }
+    // The same report as a page: its totals table and its plots.
+    let page = std::fs::read_to_string(whole.join("report.html")).unwrap();
+    assert!(page.contains("<td>joint bound violations (joint-cycles)</td>"), "report.html");
+    assert!(page.contains("<img src=\"min_clearance.png\""), "report.html");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(whole.join("campaign.json")).unwrap())
             .unwrap();
