@@ -3,24 +3,31 @@
 //! are `#[ignore]`d with their reason (docs/validation.md, "Findings"); run them with
 //! `cargo test -p tandem-campaign --test regressions -- --ignored`.
 
-use tandem_campaign::attribution::Cause;
+use tandem_campaign::attribution::{Cause, Event};
 use tandem_campaign::campaign::evaluate;
 use tandem_sim::Scenario;
 
-/// Runs a regression file and asserts the promise.
-fn check(name: &str) {
+/// Runs a regression file, asserts the joint bounds and an unused guard, and returns its
+/// robot-caused contact cycles.
+fn robot_caused(name: &str) -> Vec<Event> {
     let path = format!("{}/tests/regressions/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     let scenario = Scenario::load(std::path::Path::new(&path)).unwrap();
     let e = evaluate(&scenario, 0.01).unwrap();
     let v = e.summary.bound_violations;
     assert_eq!((v.position, v.velocity, v.acceleration), (0, 0, 0), "{name}: bound violations");
     assert_eq!(e.summary.guard_interventions, 0, "{name}: the port's guard braked");
-    let robot: Vec<_> = e.events.iter().filter(|x| x.contact && x.cause == Cause::Robot).collect();
+    e.events.into_iter().filter(|x| x.contact && x.cause == Cause::Robot).collect()
+}
+
+/// Runs a regression file and asserts the promise.
+fn check(name: &str) {
+    let robot = robot_caused(name);
     assert!(
         robot.is_empty(),
-        "{name}: {} robot-caused contact cycles, the first {:?} (replay: tandem run {path})",
+        "{name}: {} robot-caused contact cycles, the first {:?} (replay: tandem run {}/tests/regressions/{name}.toml)",
         robot.len(),
-        robot.first()
+        robot.first(),
+        env!("CARGO_MANIFEST_DIR")
     );
 }
 
@@ -72,6 +79,19 @@ fn default_7_e000007() {
 #[test]
 fn default_2026_e000062() {
     check("default-2026-e000062");
+}
+
+/// Found by the 1000-episode campaign of seed 2026: a person 3–9 cm inside the Panda's
+/// `forearm_4` ball; the joints C12 left free because they moved the arm out of the body were
+/// driven at their acceleration limits to keep the tool's velocity (the first task at scale 0),
+/// and link 6 swept into the person at up to 0.57 m/s (56 robot-caused cycles, the campaign's
+/// fastest robot approach). With those joints bounded by their current speed (docs/equations.md
+/// C12, "Not faster") the arm brakes; a few cycles at under 1 mm/s are left (known, not zero).
+#[test]
+fn default_2026_e000122() {
+    let robot = robot_caused("default-2026-e000122");
+    let fastest = robot.iter().map(|x| x.robot_approach_mps).fold(0.0, f64::max);
+    assert!(robot.len() <= 10 && fastest < 1e-3, "{} cycles, up to {fastest} m/s", robot.len());
 }
 
 /// Fixed by judging C12's hold at the perceived body rather than at the ball's centre

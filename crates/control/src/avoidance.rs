@@ -54,19 +54,30 @@ impl RiskBounds {
     /// Holds in both directions every joint that moves the arm where a body is inside a control
     /// point's ball (`columns`: the arm's velocity there per unit joint speed, norm above
     /// `epsilon`) unless it moves it away from `u_min` at velocity `qd` by more than `epsilon`
-    /// per unit joint speed (C12): a turn that only slides the arm along the body is held.
+    /// per unit joint speed (C12): a turn that only slides the arm along the body is held. A
+    /// joint moving it away may go on, not faster and not back: its bound in its direction is
+    /// its current speed (of its limit `v_max`), the other one 0.
     pub fn freeze_point(
         &mut self,
-        jacobian: &[Vector3<f64>],
+        columns: &[Vector3<f64>],
         u_min: &Vector3<f64>,
         qd: &[f64],
+        v_max: &[f64],
         epsilon: f64,
     ) {
-        for (i, (column, v)) in jacobian.iter().zip(qd).enumerate() {
-            if column.norm() > epsilon && column.dot(u_min) * v >= -epsilon * v.abs() {
-                self.scale_positive[i] = 0.0;
-                self.scale_negative[i] = 0.0;
+        for (i, ((column, &v), &limit)) in columns.iter().zip(qd).zip(v_max).enumerate() {
+            if column.norm() <= epsilon {
+                continue;
             }
+            let (positive, negative) = if column.dot(u_min) * v >= -epsilon * v.abs() {
+                (0.0, 0.0)
+            } else if v > 0.0 {
+                ((v / limit).min(1.0), 0.0)
+            } else {
+                (0.0, (-v / limit).min(1.0))
+            };
+            self.scale_positive[i] = self.scale_positive[i].min(positive);
+            self.scale_negative[i] = self.scale_negative[i].min(negative);
         }
     }
 

@@ -602,7 +602,8 @@ impl Controller {
                     {
                         let columns = self.columns_at(i, &body);
                         let eps = self.params.influence_epsilon;
-                        self.risk.freeze_point(&columns[..n], &u, &qd[..n], eps);
+                        let v_max = self.limits.map(|l| l.v_max);
+                        self.risk.freeze_point(&columns[..n], &u, &qd[..n], &v_max[..n], eps);
                     }
                     let risk = if touching { 1.0 } else { pd.risk };
                     self.risk.add_point(jac, &u, risk, self.params.influence_epsilon);

@@ -343,3 +343,73 @@ fn a_joint_turning_the_ball_about_its_centre_is_held() {
     }
     panic!("{cases} starts of 500 leave room for the body inside the ball");
 }
+
+/// C12, a joint moving the arm out of a body inside a ball: it may go on, not faster. The
+/// LWR4's joint 2 moves the elbow's ball rigidly; started at 0.3 rad/s in the direction that
+/// moves both the ball's centre and the perceived body point away from the body, with the task
+/// pulling elsewhere, its bound in that direction is its current speed and the other one 0,
+/// and over the next cycles its speed never grows while the body stays inside the ball.
+/// (Before, such a joint kept its whole speed limit: in the campaign, with the first task's
+/// scale at 0, the SNS drove such joints at their acceleration limits to keep the tool's
+/// velocity, and a Panda's link 6 swept into a person at 0.57 m/s.) Starts where another point
+/// perceives the body within the contact margin are passed over.
+#[test]
+fn a_joint_moving_the_arm_out_of_a_body_is_not_sped_up() {
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let params = ControllerParams::default();
+    let camera = workspace_camera();
+    let elbow = model.control_points.iter().position(|c| c.name == "upper_arm_4").unwrap();
+    const RADIUS: f64 = 0.04;
+    const JOINT: usize = 1;
+    let mut rng = Rng(17);
+    let mut cases = 0;
+    for _ in 0..500 {
+        let q0 = random_q(&model, &mut rng, 0.2);
+        let Some((centre, _)) = body_inside_the_ball(&model, &camera, &q0, elbow, RADIUS) else {
+            continue;
+        };
+        let frame = frame_of(&camera, &[Capsule::sphere(centre, RADIUS)]);
+        let frames = [&frame];
+        let depth = || Some(DepthInput { frames: &frames, stamp: 0.0 });
+        let (p_t, _, _) = tool(&model, &q0);
+        let looking = head(0.0, p_t + Vector3::new(0.3, 0.0, 0.0), looking_along(&-Vector3::x()));
+        // Which way joint 2 moves the ball away from the body: from a cycle at rest.
+        let mut probe = Loop::new(model.clone(), params.clone(), depth_perception(&camera), &q0);
+        probe.cycle(Some(&looking), depth());
+        let d = probe.ctl.diagnostics();
+        if (0..d.n_points).any(|i| i != elbow && d.d_min[i] <= params.contact_margin) {
+            continue;
+        }
+        let kin = probe.ctl.kinematics();
+        let (c, body) = (kin.control_points()[elbow].p_world, d.nearest[elbow].unwrap());
+        let u = (body - c).normalize();
+        let (e, o) = (kin.joint_axis(JOINT), kin.joint_origin(JOINT));
+        let (at_centre, at_body) = (e.cross(&(c - o)).dot(&u), e.cross(&(body - o)).dot(&u));
+        if at_centre * at_body <= 0.0 || at_body.abs() < 0.05 {
+            continue;
+        }
+        let speed = -0.3 * at_body.signum();
+        let mut lp = Loop::new(model.clone(), params.clone(), depth_perception(&camera), &q0);
+        lp.qd[JOINT] = speed;
+        lp.cycle(Some(&looking), depth());
+        let d = lp.ctl.diagnostics();
+        assert!(d.d_min[elbow] <= 0.0, "the body is inside the ball");
+        let (lo, hi) = (d.v_lower[JOINT], d.v_upper[JOINT]);
+        let want = if speed > 0.0 { (0.0, speed) } else { (speed, 0.0) };
+        assert!((lo - want.0).abs() < 1e-12 && (hi - want.1).abs() < 1e-12, "{lo} {hi} {want:?}");
+        // Other points' bounds can only lower the joint's further.
+        for _ in 0..40 {
+            if lp.ctl.diagnostics().d_min[elbow] > 0.0 {
+                break;
+            }
+            assert!(lp.qd[JOINT].abs() <= 0.3 + 1e-12, "joint 2 sped up: {}", lp.qd[JOINT]);
+            lp.cycle(Some(&looking), depth());
+        }
+        assert_eq!(lp.violations, [0, 0, 0]);
+        cases += 1;
+        if cases == 6 {
+            return;
+        }
+    }
+    panic!("{cases} starts of 500 leave room for a body joint 2 moves the ball away from");
+}

@@ -179,8 +179,8 @@ fn risk_bounds_reduce_only_the_directions_toward_the_obstacle() {
 
 /// C12: a point with something inside its ball holds, in both directions, every joint that
 /// moves the arm there and is not already moving it away by more than ε per unit speed; a joint
-/// moving it away keeps its bounds, and a joint that does not move it (column below ε) is left
-/// alone.
+/// moving it away may keep its speed but not exceed it or turn back, and a joint that does not
+/// move it (column below ε) is left alone.
 #[test]
 fn an_overlapped_point_holds_the_joints_not_moving_it_away() {
     let mut b = RiskBounds::default();
@@ -196,9 +196,10 @@ fn an_overlapped_point_holds_the_joints_not_moving_it_away() {
     // joint 2 along it (tangential), joint 3 not at all, joint 4 at rest, joint 5 along it and
     // away by less than ε per unit speed.
     let qd = [0.5, -0.5, 0.3, 0.7, 0.0, 0.6];
-    b.freeze_point(&jac, &v(1.0, 0.0, 0.0), &qd, 1e-3);
+    b.freeze_point(&jac, &v(1.0, 0.0, 0.0), &qd, &[2.0; 6], 1e-3);
     assert_eq!((b.scale_positive[0], b.scale_negative[0]), (0.0, 0.0), "toward: held");
-    assert_eq!((b.scale_positive[1], b.scale_negative[1]), (1.0, 1.0), "away: free");
+    assert_eq!((b.scale_positive[1], b.scale_negative[1]), (0.0, 0.25), "away: not faster");
+    assert_eq!(b.velocity_bounds(1, 2.0), (-0.5, 0.0));
     assert_eq!((b.scale_positive[2], b.scale_negative[2]), (0.0, 0.0), "tangential: held");
     assert_eq!((b.scale_positive[3], b.scale_negative[3]), (1.0, 1.0), "no influence");
     assert_eq!((b.scale_positive[4], b.scale_negative[4]), (0.0, 0.0), "at rest: held");
