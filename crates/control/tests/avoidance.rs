@@ -294,6 +294,13 @@ fn body_inside_the_ball(
         .filter(|(_, clearance)| *clearance >= 0.005)
 }
 
+/// The LWR4, the default parameters, the workspace camera and the index of the elbow's point.
+fn lwr4_elbow() -> (RobotModel, ControllerParams, tandem_depth::Camera, usize) {
+    let model = RobotModel::builtin("lwr4").unwrap();
+    let elbow = model.control_points.iter().position(|c| c.name == "upper_arm_4").unwrap();
+    (model, ControllerParams::default(), workspace_camera(), elbow)
+}
+
 /// C12 at the body, for a joint before the point's link: the LWR4's joint 3 turns the elbow's
 /// ball about an axis through its centre (its column for `upper_arm_4` is 0), so it slides the
 /// arm at a body inside that ball along it. Started at ±0.3 rad/s with such a body, it is held
@@ -302,10 +309,7 @@ fn body_inside_the_ball(
 /// the body lies within 1 cm of the joint's axis, are passed over.
 #[test]
 fn a_joint_turning_the_ball_about_its_centre_is_held() {
-    let model = RobotModel::builtin("lwr4").unwrap();
-    let params = ControllerParams::default();
-    let camera = workspace_camera();
-    let elbow = model.control_points.iter().position(|c| c.name == "upper_arm_4").unwrap();
+    let (model, params, camera, elbow) = lwr4_elbow();
     const RADIUS: f64 = 0.04;
     let mut rng = Rng(91);
     let mut cases = 0;
@@ -355,10 +359,7 @@ fn a_joint_turning_the_ball_about_its_centre_is_held() {
 /// perceives the body within the contact margin are passed over.
 #[test]
 fn a_joint_moving_the_arm_out_of_a_body_is_not_sped_up() {
-    let model = RobotModel::builtin("lwr4").unwrap();
-    let params = ControllerParams::default();
-    let camera = workspace_camera();
-    let elbow = model.control_points.iter().position(|c| c.name == "upper_arm_4").unwrap();
+    let (model, params, camera, elbow) = lwr4_elbow();
     const RADIUS: f64 = 0.04;
     const JOINT: usize = 1;
     let mut rng = Rng(17);
