@@ -50,7 +50,8 @@ fn kind_name(kind: FaultKind) -> &'static str {
 /// (docs/controller.md, "Degraded inputs") plus the sensors' delivery and two cycles: a
 /// frozen camera is stale after `depth_max_age`, a wrong-size frame rejected when the first
 /// one arrives (a frame period + latency); a tracker dropout is holding after `head_max_age`, a
-/// NaN pose when the first one arrives; the monitored stop is at rest after the longest
+/// NaN pose when the first one arrives (under a dropout that began first: when the dropout's
+/// rule or its end brings it, whichever is sooner); the monitored stop is at rest after the longest
 /// braking at the acceleration limits, the head lost when the newest valid pose (from before
 /// the fault) is `head_max_age + head_grace` old.
 pub fn fault_outcomes(scenario: &Scenario, record: &Record, braking_s: f64) -> Vec<FaultOutcome> {
@@ -79,10 +80,20 @@ pub fn fault_outcomes(scenario: &Scenario, record: &Record, braking_s: f64) -> V
                     StepStatus::HEAD_HOLDING.bits() | StepStatus::HEAD_LOST.bits(),
                     p.head_max_age + slack,
                 ),
-                FaultKind::NanPose => (
-                    StepStatus::HEAD_HOLDING.bits() | StepStatus::HEAD_LOST.bits(),
-                    1.0 / scenario.tracker.rate_hz + scenario.tracker.latency_s + slack,
-                ),
+                FaultKind::NanPose => {
+                    let delivery = 1.0 / scenario.tracker.rate_hz + scenario.tracker.latency_s;
+                    // A dropout under way when the NaN poses start delivers nothing (the
+                    // tracker sends no pose at all): the NaN arrives when it ends, unless the
+                    // dropout's own rule (holding after head_max_age) comes first.
+                    let masked = scenario
+                        .fault
+                        .iter()
+                        .filter(|d| d.kind == FaultKind::TrackerDropout)
+                        .filter(|d| d.start_s <= f.start_s && d.end_s > f.start_s)
+                        .map(|d| (d.start_s + p.head_max_age).min(d.end_s + delivery) - f.start_s)
+                        .fold(delivery, f64::max);
+                    (StepStatus::HEAD_HOLDING.bits() | StepStatus::HEAD_LOST.bits(), masked + slack)
+                }
             };
             // The head is lost once the newest valid pose — from before the fault — is older
             // than `head_max_age + head_grace`, whether the tracker went silent or sends NaN.

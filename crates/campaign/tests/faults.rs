@@ -5,6 +5,7 @@
 use tandem_campaign::campaign::evaluate;
 use tandem_campaign::metrics::{REST_RAD_S, braking_time, fault_outcomes};
 use tandem_control::StepStatus;
+use tandem_sim::scenario::FaultKind;
 use tandem_sim::{Scenario, World};
 
 #[test]
@@ -66,4 +67,32 @@ fn fault_verdicts_follow_the_documented_reactions_and_catch_a_missing_one() {
     for f in fault_outcomes(&short, &silent, braking) {
         assert!(!f.judged && !f.late, "{f:?}");
     }
+}
+
+/// NaN poses that start under a tracker dropout are never delivered (the tracker sends
+/// nothing): the controller holds by the dropout's rule, later than a NaN pose's own bound,
+/// and the verdict judges the NaN poses by that rule. (Found by the 1000-episode campaign,
+/// which drew overlapping head faults: two NaN-pose windows judged late by their own bound.)
+#[test]
+fn nan_poses_under_a_dropout_are_judged_by_the_dropout() {
+    let mut scenario = Scenario::resolve("faults").unwrap();
+    let p = scenario.controller.clone();
+    let (i, j) = (0, 1);
+    assert_eq!(
+        (scenario.fault[i].kind, scenario.fault[j].kind),
+        (FaultKind::TrackerDropout, FaultKind::NanPose)
+    );
+    let nan_start = scenario.fault[j].start_s;
+    scenario.fault[i].start_s = nan_start - 0.02;
+    scenario.fault[i].end_s = nan_start + 1.0;
+    let e = evaluate(&scenario, 0.01).unwrap();
+    let period = e.record.period;
+    let nan = &e.faults[j];
+    let own = 1.0 / scenario.tracker.rate_hz + scenario.tracker.latency_s + 2.0 * period;
+    let reaction = nan.reaction_s.unwrap();
+    assert!(reaction > own, "held only by the dropout's rule: {nan:?}");
+    let bound = p.head_max_age - 0.02 + 2.0 * period;
+    assert!((nan.reaction_limit_s - bound).abs() < 1e-9, "{nan:?}");
+    assert!(nan.judged && !nan.late, "{nan:?}");
+    assert!(e.faults.iter().all(|f| !f.late), "{:?}", e.faults);
 }
