@@ -4,7 +4,11 @@
 //! robot at its new configuration `q_k` and the body where it was at cycle `k − 1`: the event is
 //! **robot-caused** when that is smaller than the clearance at `k − 1` (the robot's motion over
 //! the cycle reduced it), otherwise **person-caused** (the person or the obstacle moved into a
-//! robot that was braking, moving away, sliding along it or at rest). The ground truth resolves
+//! robot that was braking, moving away, sliding along it or at rest). A contact's first cycle
+//! (clearance ≤ 0 there, > 0 the cycle before) is its *onset*: a robot-caused onset is a contact
+//! the robot began, and its approach speed there the speed it struck at; the cycles after it,
+//! each attributed again, are the robot's and the other body's motions inside that contact.
+//! The ground truth resolves
 //! overlap (a signed distance, negative by how deep: `tandem_sim::geometry`), so the rule holds
 //! in contact too. The robot's approach speed is the reduction over the period (negative:
 //! the robot moved away).
@@ -38,6 +42,9 @@ pub struct Event {
     pub clearance_m: f64,
     /// Clearance ≤ 0.
     pub contact: bool,
+    /// The first cycle of a contact: clearance ≤ 0 here and > 0 the cycle before (or the run's
+    /// first cycle).
+    pub onset: bool,
     /// Who made it.
     pub cause: Cause,
     /// How fast the robot's own motion closed the clearance over the cycle \[m/s\].
@@ -173,9 +180,9 @@ pub fn events(world: &World, record: &Record, threshold: f64, ee_point: &str) ->
                 Some(at) => (at.link, at.nearest),
                 None => (String::new(), None),
             };
+            let before = if k > 0 { record.gt_row(k - 1)[b] } else { f64::INFINITY };
             let (cause, approach) = match &moved {
                 Some(moved) => {
-                    let before = record.gt_row(k - 1)[b];
                     let reduced = moved[b] < before - RESOLUTION_M;
                     let cause = if reduced { Cause::Robot } else { Cause::Person };
                     (cause, (before - moved[b]) / record.period)
@@ -188,6 +195,7 @@ pub fn events(world: &World, record: &Record, threshold: f64, ee_point: &str) ->
                 body: record.gt_names[b].clone(),
                 clearance_m: d,
                 contact: d <= 0.0,
+                onset: d <= 0.0 && before > 0.0,
                 cause,
                 robot_approach_mps: approach,
                 perceived_m: perceived,

@@ -367,6 +367,12 @@ pub const MEASURES: &[Measure] = &[
         lowest: false,
     },
     Measure {
+        key: "contact_onsets_robot_caused",
+        title: "contacts begun by the robot",
+        value: |r| nonzero(r.contacts.contact_onsets_robot_caused),
+        lowest: false,
+    },
+    Measure {
         key: "near_contacts_robot_caused",
         title: "robot-caused near contacts",
         value: |r| nonzero(r.contacts.near_contacts_robot_caused),
@@ -535,6 +541,7 @@ impl Default for EventRow {
                 body: String::new(),
                 clearance_m: 0.0,
                 contact: false,
+                onset: false,
                 cause: Cause::Person,
                 robot_approach_mps: 0.0,
                 perceived_m: None,

@@ -218,12 +218,18 @@ pub struct Contacts {
     pub near_contacts_robot_caused: u64,
     /// Near-contact cycles a person or an obstacle made.
     pub near_contacts_person_caused: u64,
+    /// Contacts the robot began: onsets (a contact's first cycle) the robot's motion made.
+    pub contact_onsets_robot_caused: u64,
+    /// Contacts a person or an obstacle began.
+    pub contact_onsets_person_caused: u64,
     /// Minimum ground-truth clearance to the person \[m\].
     pub min_clearance_human_m: Option<f64>,
     /// Minimum ground-truth clearance to the obstacles (the table too) \[m\].
     pub min_clearance_obstacles_m: Option<f64>,
     /// The robot's highest approach speed at a contact or near contact \[m/s\].
     pub max_robot_approach_mps: Option<f64>,
+    /// The robot's highest approach speed at a contact it began (the speed it struck at) \[m/s\].
+    pub max_robot_onset_approach_mps: Option<f64>,
 }
 
 fn min_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
@@ -240,14 +246,20 @@ impl Contacts {
         let count = |contact: bool, cause: Cause| {
             events.iter().filter(|e| e.contact == contact && e.cause == cause).count() as u64
         };
+        let onsets = |cause: Cause| events.iter().filter(move |e| e.onset && e.cause == cause);
         Contacts {
             contacts_robot_caused: count(true, Cause::Robot),
             contacts_person_caused: count(true, Cause::Person),
             near_contacts_robot_caused: count(false, Cause::Robot),
             near_contacts_person_caused: count(false, Cause::Person),
+            contact_onsets_robot_caused: onsets(Cause::Robot).count() as u64,
+            contact_onsets_person_caused: onsets(Cause::Person).count() as u64,
             min_clearance_human_m: summary.min_clearance_m.human,
             min_clearance_obstacles_m: summary.min_clearance_m.obstacles,
             max_robot_approach_mps: max_of(events.iter().map(|e| e.robot_approach_mps)),
+            max_robot_onset_approach_mps: max_of(
+                onsets(Cause::Robot).map(|e| e.robot_approach_mps),
+            ),
         }
     }
 
@@ -260,12 +272,20 @@ impl Contacts {
                 + o.near_contacts_robot_caused,
             near_contacts_person_caused: self.near_contacts_person_caused
                 + o.near_contacts_person_caused,
+            contact_onsets_robot_caused: self.contact_onsets_robot_caused
+                + o.contact_onsets_robot_caused,
+            contact_onsets_person_caused: self.contact_onsets_person_caused
+                + o.contact_onsets_person_caused,
             min_clearance_human_m: min_opt(self.min_clearance_human_m, o.min_clearance_human_m),
             min_clearance_obstacles_m: min_opt(
                 self.min_clearance_obstacles_m,
                 o.min_clearance_obstacles_m,
             ),
             max_robot_approach_mps: max_opt(self.max_robot_approach_mps, o.max_robot_approach_mps),
+            max_robot_onset_approach_mps: max_opt(
+                self.max_robot_onset_approach_mps,
+                o.max_robot_onset_approach_mps,
+            ),
         }
     }
 }

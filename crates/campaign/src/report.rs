@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 
 use crate::attribution::{Cause, Event};
@@ -21,6 +22,9 @@ struct Histogram {
     title: &'static str,
     x_label: &'static str,
     samples: Vec<(&'static str, Vec<f64>)>,
+    /// A logarithmic count axis: where one sample outnumbers another by orders of magnitude
+    /// (person-caused events at speed 0 beside the robot-caused tail).
+    log_counts: bool,
 }
 
 const COLORS: [RGBColor; 3] =
@@ -48,21 +52,60 @@ where
             c
         })
         .collect();
-    let top = counts.iter().flatten().copied().max().unwrap_or(0).max(1);
+    let top = counts.iter().flatten().copied().max().unwrap_or(0).max(1) as f64;
+    let x = Bins { lo, hi, width };
+    if h.log_counts {
+        // A bar of one count stays visible on the log axis: it starts at half a count.
+        bars(root, h, &counts, x, (0.5..top * 2.0).log_scale(), 0.5, "count (log)")
+    } else {
+        bars(root, h, &counts, x, 0.0..top * 1.1, 0.0, "count")
+    }
+}
+
+/// The x axis of a histogram: its range and the width of a bin.
+#[derive(Clone, Copy)]
+struct Bins {
+    lo: f64,
+    hi: f64,
+    width: f64,
+}
+
+/// Draws the bars of `counts` (one row per sample) on the count axis `y`, from `base` up.
+fn bars<DB: DrawingBackend, Y>(
+    root: &DrawingArea<DB, Shift>,
+    h: &Histogram,
+    counts: &[Vec<usize>],
+    x: Bins,
+    y: Y,
+    base: f64,
+    y_desc: &str,
+) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+    Y: AsRangedCoord<Value = f64>,
+    Y::CoordDescType: ValueFormatter<f64>,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw(format!("{e:?}"));
     let mut chart = ChartBuilder::on(root)
         .caption(h.title, ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(42)
         .y_label_area_size(60)
-        .build_cartesian_2d(lo..hi, 0.0..top as f64 * 1.1)
+        .build_cartesian_2d(x.lo..x.hi, y)
         .map_err(e)?;
-    chart.configure_mesh().x_desc(h.x_label).y_desc("count").draw().map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(h.x_label)
+        .y_desc(y_desc)
+        .y_label_formatter(&|n| format!("{n:.0}"))
+        .draw()
+        .map_err(e)?;
     let k = h.samples.len().max(1) as f64;
-    for (i, ((label, _), c)) in h.samples.iter().zip(&counts).enumerate() {
+    for (i, ((label, _), c)) in h.samples.iter().zip(counts).enumerate() {
         let color = COLORS[i % COLORS.len()];
         let bars = c.iter().enumerate().filter(|(_, n)| **n > 0).map(|(b, n)| {
-            let x0 = lo + width * (b as f64 + i as f64 / k);
-            Rectangle::new([(x0, 0.0), (x0 + width / k, *n as f64)], color.filled())
+            let x0 = x.lo + x.width * (b as f64 + i as f64 / k);
+            Rectangle::new([(x0, base), (x0 + x.width / k, *n as f64)], color.filled())
         });
         chart
             .draw_series(bars)
@@ -100,6 +143,7 @@ pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, PlotErro
                 "person",
                 c.episodes.iter().filter_map(|r| r.contacts.min_clearance_human_m).collect(),
             )],
+            log_counts: false,
         },
         Histogram {
             stem: "approach_speed",
@@ -109,6 +153,7 @@ pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, PlotErro
                 ("person-caused", near(Cause::Person)),
                 ("robot-caused", near(Cause::Robot)),
             ],
+            log_counts: true,
         },
         Histogram {
             stem: "fault_times",
@@ -118,6 +163,7 @@ pub fn plots(c: &Campaign, dir: &Path) -> Result<Vec<(String, String)>, PlotErro
                 ("reaction", c.faults.iter().filter_map(|f| f.fault.reaction_s).collect()),
                 ("safe state", c.faults.iter().filter_map(|f| f.fault.safe_s).collect()),
             ],
+            log_counts: false,
         },
     ];
     let mut out = Vec::new();
@@ -257,12 +303,19 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         c.near_contact_m * 1e3
     );
     let _ = writeln!(s, "| total | value |\n|---|---|");
-    let rows: [(&str, String); 15] = [
+    let rows: [(&str, String); 17] = [
         ("completed / failed to run", format!("{} / {}", t.completed, t.failed_to_run)),
         ("joint bound violations (joint-cycles)", t.bound_violations.to_string()),
         ("guard interventions at the robot port (cycles)", t.guard_interventions.to_string()),
         ("contacts, robot-caused (cycles)", t.contacts.contacts_robot_caused.to_string()),
         ("contacts, person-caused (cycles)", t.contacts.contacts_person_caused.to_string()),
+        (
+            "contacts begun by the robot / by a person (onsets)",
+            format!(
+                "{} / {}",
+                t.contacts.contact_onsets_robot_caused, t.contacts.contact_onsets_person_caused
+            ),
+        ),
         ("near contacts, robot-caused (cycles)", t.contacts.near_contacts_robot_caused.to_string()),
         (
             "near contacts, person-caused (cycles)",
@@ -273,6 +326,10 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         (
             "fastest robot approach at a (near) contact",
             opt(t.contacts.max_robot_approach_mps, 1e3, "mm/s"),
+        ),
+        (
+            "fastest robot approach at a contact it began",
+            opt(t.contacts.max_robot_onset_approach_mps, 1e3, "mm/s"),
         ),
         (
             "faults / judged / late",
@@ -319,8 +376,10 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         if worst.is_empty() {
             continue;
         }
+        // Counts as whole numbers, the rest to 4 decimals in their SI unit.
+        let value = |v: f64| if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.4}") };
         let list: Vec<String> =
-            worst.iter().map(|(r, v)| format!("`{}` ({}, {v:.4})", r.id, r.robot)).collect();
+            worst.iter().map(|(r, v)| format!("`{}` ({}, {})", r.id, r.robot, value(*v))).collect();
         let _ = writeln!(s, "- **{}** (`{}`): {}", m.title, m.key, list.join(", "));
     }
     if !plots.is_empty() {
@@ -391,6 +450,7 @@ mod tests {
             body: "human".into(),
             clearance_m: 0.0,
             contact: true,
+            onset: true,
             cause: Cause::Robot,
             robot_approach_mps: 0.0,
             perceived_m: None,

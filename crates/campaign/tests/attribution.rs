@@ -1,9 +1,10 @@
 //! The attribution rule on constructed cases (robot into a static box: robot-caused, deeper
 //! and deeper; a box thrown at a robot at rest: person-caused; an arm moving inside a contact
-//! without reducing the clearance: not the cause), and the recomputed ground truth against the
-//! simulator's own.
+//! without reducing the clearance: not the cause; a robot deepening a contact a box began: a
+//! contact the box began), and the recomputed ground truth against the simulator's own.
 
-use tandem_campaign::attribution::{Cause, GroundTruth, RESOLUTION_M, events};
+use tandem_campaign::attribution::{Cause, Event, GroundTruth, RESOLUTION_M, events};
+use tandem_campaign::metrics::Contacts;
 use tandem_control::Diagnostics;
 use tandem_model::{KinematicsData, forward_kinematics};
 use tandem_sim::geometry::Solid;
@@ -118,6 +119,14 @@ fn a_robot_driven_into_a_static_box_is_robot_caused() {
     // and the cycle before it was clear.
     let first = (ev[0].t / PERIOD).round() as usize;
     assert!(rec.gt_row(first - 1)[1] >= 0.01);
+    // One contact, begun by the robot at its first contact cycle, at the link's speed.
+    let onsets: Vec<&Event> = ev.iter().filter(|e| e.onset).collect();
+    let first_contact = ev.iter().find(|e| e.contact).unwrap();
+    assert_eq!(onsets, [first_contact]);
+    let c = Contacts::of(&ev, &tandem_sim::Summary::of(&rec));
+    assert_eq!((c.contact_onsets_robot_caused, c.contact_onsets_person_caused), (1, 0));
+    assert_eq!(c.max_robot_onset_approach_mps, Some(first_contact.robot_approach_mps));
+    assert!(first_contact.robot_approach_mps > 0.01, "{first_contact:?}");
 }
 
 #[test]
@@ -148,6 +157,47 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
     let ev = events(&world, &jitter, 0.01, "tool_tip");
     assert!(ev.iter().filter(|e| e.contact).count() > 10, "{ev:?}");
     assert!(ev.iter().all(|e| e.cause == Cause::Person), "{ev:?}");
+    // One contact, which the box began.
+    let c = Contacts::of(&ev, &tandem_sim::Summary::of(&jitter));
+    assert_eq!((c.contact_onsets_robot_caused, c.contact_onsets_person_caused), (0, 1));
+    assert_eq!(c.max_robot_onset_approach_mps, None);
+}
+
+/// A box thrown onto an arm at rest, which then turns deeper into it: the cycles of the turn
+/// are robot-caused, the contact is the box's (its onset is person-caused).
+#[test]
+fn a_robot_deepening_a_contact_a_box_began_did_not_begin_it() {
+    let probe = scenario("");
+    let world = World::new(&probe).unwrap();
+    let mut q45 = q0();
+    q45[0] = 45f64.to_radians();
+    let c = far_link_point(&world, &q45);
+    // From 1 m above the link's place at 45° down onto it by t = 1 s, held there; the arm at
+    // 40° until 1.2 s, then turning to 45° by 1.5 s.
+    let s = scenario(&format!(
+        "[[obstacle]]\nname = \"thrown\"\nbox = {{ center = [{}, {}, {}], half_extents = [0.05, 0.05, 0.05] }}\npath = [ {{ t = 0.5, offset = [0.0, 0.0, 1.0] }}, {{ t = 1.0, offset = [0.0, 0.0, 0.0] }} ]\n",
+        c[0], c[1], c[2]
+    ));
+    let world = World::new(&s).unwrap();
+    let rec = record(&s, &world, 300, |t| {
+        let mut q = q0();
+        q[0] = (40.0 + 5.0 * ((t - 1.2) / 0.3).clamp(0.0, 1.0)).to_radians();
+        q
+    });
+    let ev = events(&world, &rec, 0.01, "tool_tip");
+    let robot = ev.iter().filter(|e| e.contact && e.cause == Cause::Robot).count();
+    assert!(robot > 10, "the turn deepens the contact: {ev:?}");
+    assert!(
+        ev.iter()
+            .filter(|e| e.contact)
+            .all(|e| e.t < 1.2 + PERIOD / 2.0 || e.cause == Cause::Robot)
+    );
+    let onsets: Vec<&Event> = ev.iter().filter(|e| e.onset).collect();
+    assert_eq!(onsets.len(), 1, "one contact: {onsets:?}");
+    assert!(onsets[0].t <= 1.0 && onsets[0].cause == Cause::Person, "{:?}", onsets[0]);
+    let totals = Contacts::of(&ev, &tandem_sim::Summary::of(&rec));
+    assert_eq!(totals.contacts_robot_caused, robot as u64);
+    assert_eq!((totals.contact_onsets_robot_caused, totals.contact_onsets_person_caused), (0, 1));
 }
 
 /// A robot that moves in contact without reducing the clearance — here turning about its base
@@ -174,6 +224,8 @@ fn an_arm_turning_inside_a_sphere_on_its_axis_is_not_the_cause() {
     });
     let ev = events(&world, &rec, 0.01, "tool_tip");
     assert!(ev.iter().filter(|e| e.contact).count() == 300, "in contact throughout: {ev:?}");
+    // One contact, there from the run's first cycle.
+    assert!(ev[0].onset && ev.iter().filter(|e| e.onset).count() == 1, "{:?}", &ev[..2]);
     for e in &ev {
         assert_eq!(e.cause, Cause::Person, "{e:?}");
         assert!(e.robot_approach_mps.abs() < RESOLUTION_M / PERIOD, "{e:?}");

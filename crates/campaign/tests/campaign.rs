@@ -78,6 +78,19 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         .map(|r| r.id.as_str())
         .collect();
     assert_eq!(robot_caused, KNOWN_ROBOT_CAUSED, "episodes with robot-caused contacts");
+    // A contact the robot began is one of its robot-caused cycles; every contact has one onset.
+    for r in &c.episodes {
+        let k = &r.contacts;
+        assert!(k.contact_onsets_robot_caused <= k.contacts_robot_caused, "{}", r.id);
+        assert!(
+            k.contact_onsets_robot_caused + k.contact_onsets_person_caused
+                <= k.contacts_robot_caused + k.contacts_person_caused,
+            "{}",
+            r.id
+        );
+        let any = k.contacts_robot_caused + k.contacts_person_caused > 0;
+        assert_eq!(any, k.contact_onsets_robot_caused + k.contact_onsets_person_caused > 0);
+    }
     assert!(t.simulated_s >= 16.0 * 4.0);
     // Every injected fault reached its documented reaction and safe state in time.
     assert!(t.faults_judged > 0, "no fault judged");
@@ -105,6 +118,8 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         "contacts_person_caused",
         "near_contacts_robot_caused",
         "near_contacts_person_caused",
+        "contact_onsets_robot_caused",
+        "contact_onsets_person_caused",
         "min_clearance_human_m",
         "min_clearance_obstacles_m",
         "deadline_misses",
