@@ -122,3 +122,21 @@ fn smoke_1_e000012() {
 fn smoke_1_e000015() {
     check("smoke-1-e000015");
 }
+
+/// Found by the 1000-episode campaign of seed 2026, its fastest contacts begun by the robot
+/// (docs/validation.md, "Who began the contacts"): the LWR4's tool met the operator's reaching
+/// hand at 268 mm/s while perceiving it 5 cm away (the hand outran the depth's latency).
+#[test]
+#[ignore = "known limit: a hand faster than the depth's latency allows for (docs/validation.md, Findings)"]
+fn default_2026_e000559() {
+    check("default-2026-e000559");
+}
+
+/// Found as above: the LWR4's upper arm drove into a static box at 131 mm/s; the box lay behind
+/// the arm as the one camera saw it, and its last visible part, beside the arm, was erased
+/// with it (docs/validation.md, Findings).
+#[test]
+#[ignore = "known limit: a box hidden behind the arm from the only camera (docs/validation.md, Findings)"]
+fn default_2026_e000509() {
+    check("default-2026-e000509");
+}
