@@ -76,19 +76,26 @@ fn record(scenario: &Scenario, world: &World, steps: usize, q: impl Fn(f64) -> V
     rec
 }
 
-/// The robot driven into a static box: the box sits where the far link is with joint 1 at 45°;
-/// joint 1 turns from 0 to 45°.
-fn driven_into_a_box() -> (World, Record) {
+/// A 10 cm box named `name` centred where the far link is with joint 1 at 45° (moved by the
+/// TOML `path` array `path`, empty: static), its scenario and world.
+fn box_at_45(name: &str, path: &str) -> (Scenario, World) {
     let probe = scenario("");
     let world = World::new(&probe).unwrap();
     let mut q45 = q0();
     q45[0] = 45f64.to_radians();
     let c = far_link_point(&world, &q45);
     let s = scenario(&format!(
-        "[[obstacle]]\nname = \"box\"\nbox = {{ center = [{}, {}, {}], half_extents = [0.05, 0.05, 0.05] }}\n",
+        "[[obstacle]]\nname = \"{name}\"\nbox = {{ center = [{}, {}, {}], half_extents = [0.05, 0.05, 0.05] }}\npath = [{path}]\n",
         c[0], c[1], c[2]
     ));
     let world = World::new(&s).unwrap();
+    (s, world)
+}
+
+/// The robot driven into a static box: the box sits where the far link is with joint 1 at 45°;
+/// joint 1 turns from 0 to 45°.
+fn driven_into_a_box() -> (World, Record) {
+    let (s, world) = box_at_45("box", "");
     let steps = 300;
     let rec = record(&s, &world, steps, |t| {
         let mut q = q0();
@@ -167,18 +174,12 @@ fn a_box_thrown_at_a_robot_at_rest_is_person_caused() {
 /// are robot-caused, the contact is the box's (its onset is person-caused).
 #[test]
 fn a_robot_deepening_a_contact_a_box_began_did_not_begin_it() {
-    let probe = scenario("");
-    let world = World::new(&probe).unwrap();
-    let mut q45 = q0();
-    q45[0] = 45f64.to_radians();
-    let c = far_link_point(&world, &q45);
     // From 1 m above the link's place at 45° down onto it by t = 1 s, held there; the arm at
     // 40° until 1.2 s, then turning to 45° by 1.5 s.
-    let s = scenario(&format!(
-        "[[obstacle]]\nname = \"thrown\"\nbox = {{ center = [{}, {}, {}], half_extents = [0.05, 0.05, 0.05] }}\npath = [ {{ t = 0.5, offset = [0.0, 0.0, 1.0] }}, {{ t = 1.0, offset = [0.0, 0.0, 0.0] }} ]\n",
-        c[0], c[1], c[2]
-    ));
-    let world = World::new(&s).unwrap();
+    let (s, world) = box_at_45(
+        "thrown",
+        "{ t = 0.5, offset = [0.0, 0.0, 1.0] }, { t = 1.0, offset = [0.0, 0.0, 0.0] }",
+    );
     let rec = record(&s, &world, 300, |t| {
         let mut q = q0();
         q[0] = (40.0 + 5.0 * ((t - 1.2) / 0.3).clamp(0.0, 1.0)).to_radians();
