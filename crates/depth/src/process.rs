@@ -21,11 +21,23 @@ pub struct SelfRemovalParams {
     pub noise_per_m2: f64,
     /// Pixels behind the padded link by less than this are the robot's too, metres. Default 0.05.
     pub shadow_m: f64,
+    /// Occlusion memory, frames of this camera (0: off). A removed pixel gets back the reading
+    /// it had the last time self-removal left it, if that was at most this many frames ago
+    /// and not in front of the removed reading by more than the margin (docs/depth.md,
+    /// "Occlusion memory"; equations.md C9). Default `u32::MAX`: no limit (kept for as long
+    /// as the robot keeps the pixel).
+    pub memory_frames: u32,
 }
 
 impl Default for SelfRemovalParams {
     fn default() -> Self {
-        SelfRemovalParams { padding_m: 0.03, margin_m: 0.05, noise_per_m2: 0.0042, shadow_m: 0.05 }
+        SelfRemovalParams {
+            padding_m: 0.03,
+            margin_m: 0.05,
+            noise_per_m2: 0.0042,
+            shadow_m: 0.05,
+            memory_frames: u32::MAX,
+        }
     }
 }
 
@@ -96,24 +108,43 @@ impl ProcessingParams {
 pub struct ProcessStats {
     /// Pixels removed as the robot.
     pub removed_robot: usize,
+    /// Pixels self-removal would have removed that got their remembered reading back
+    /// (occlusion memory), before the speckle filter.
+    pub restored: usize,
     /// Pixels removed as speckle.
     pub removed_speckle: usize,
 }
 
-/// Workspace of frame processing for one camera: the robot's virtual depth image and the
-/// filter's scratch, allocated once.
+/// Workspace of frame processing for one camera: the robot's virtual depth image, the
+/// filter's scratch and the occlusion memory, allocated once. The memory makes it stateful:
+/// give it one camera's frames in capture order.
 #[derive(Debug, Clone)]
 pub struct FrameProcessor {
     virtual_depth: DepthImage,
     scratch: DepthImage,
+    /// Per pixel (buffer index), the processed reading of the last frame in which
+    /// self-removal did not remove it ([`NO_READING`]: that frame showed nothing there).
+    memory: Vec<f32>,
+    /// The number of the frame `memory` was taken from, per pixel.
+    seen: Vec<u32>,
+    /// The number of the last frame in which self-removal removed the pixel.
+    removed: Vec<u32>,
+    /// The number of the frame being processed (the first is 1).
+    frame: u32,
 }
 
 impl FrameProcessor {
     /// A workspace for frames of `camera`.
     pub fn new(camera: &Camera) -> FrameProcessor {
+        let virtual_depth = DepthImage::for_camera(camera);
+        let len = virtual_depth.as_slice().len();
         FrameProcessor {
-            virtual_depth: DepthImage::for_camera(camera),
-            scratch: DepthImage::for_camera(camera),
+            scratch: virtual_depth.clone(),
+            virtual_depth,
+            memory: vec![NO_READING; len],
+            seen: vec![0; len],
+            removed: vec![0; len],
+            frame: 0,
         }
     }
 
@@ -124,7 +155,9 @@ impl FrameProcessor {
 
     /// Removes the robot (`robot`: world-frame capsules at the configuration of the frame's
     /// timestamp) and then speckle from `image`, in place. Removed pixels become "no reading"
-    /// (unknown: never replaced by anything farther). No allocation.
+    /// (unknown: never replaced by anything farther) or, by the occlusion memory, the reading
+    /// the pixel last had outside the robot. Frames of one camera, in capture order; a frame
+    /// rejected with an error leaves the memory as it was. No allocation.
     pub fn process(
         &mut self,
         camera: &Camera,
@@ -135,46 +168,82 @@ impl FrameProcessor {
         params.validate()?;
         check_size(camera, image)?;
         check_size(camera, &self.virtual_depth)?;
+        for c in robot {
+            c.validate()?;
+        }
+        self.frame = self.frame.wrapping_add(1);
         let mut stats = ProcessStats::default();
         if !robot.is_empty() {
-            stats.removed_robot = self.remove_robot(camera, &params.self_removal, robot, image)?;
+            (stats.removed_robot, stats.restored) =
+                self.remove_robot(camera, &params.self_removal, robot, image)?;
         }
         if params.speckle.enabled {
             stats.removed_speckle = speckle_filter(&params.speckle, image, &mut self.scratch);
         }
+        self.remember(image);
         Ok(stats)
     }
 
-    /// Renders the padded robot into the virtual image and clears the real pixels it explains.
+    /// Takes this frame's reading into the memory at every pixel self-removal left.
+    fn remember(&mut self, image: &DepthImage) {
+        let frame = self.frame;
+        let pixels = self.memory.iter_mut().zip(self.seen.iter_mut()).zip(&self.removed);
+        for (((memory, seen), &removed), &d) in pixels.zip(image.as_slice()) {
+            if removed != frame {
+                *memory = d;
+                *seen = frame;
+            }
+        }
+    }
+
+    /// Renders the padded robot into the virtual image and clears the real pixels it explains
+    /// (C9); returns the pixels cleared and the pixels given back their remembered reading.
     /// The test is made per capsule and against the whole depth interval the ray spends inside
     /// it, so it does not depend on the link's orientation (a grazing ray enters a padded link
     /// far in front of the real surface) nor on which link is nearer.
+    ///
+    /// Occlusion memory: a pixel this removes gets back `r`, the reading it had the last time
+    /// it was left (at most `memory_frames` frames ago), when `r ≥ d − margin(d)` for the
+    /// removed reading `d`: what was there is hidden behind or inside the padded link, or lies
+    /// within the sensor's noise of it. An `r` farther in front would be seen now: it has gone.
+    /// A restored reading tested again by another capsule is restored again (`r ≥ r − m`).
     fn remove_robot(
         &mut self,
         camera: &Camera,
         p: &SelfRemovalParams,
         robot: &[Capsule],
         image: &mut DepthImage,
-    ) -> Result<usize, DepthError> {
+    ) -> Result<(usize, usize), DepthError> {
         let (margin, noise, shadow) = (p.margin_m as f32, p.noise_per_m2 as f32, p.shadow_m as f32);
+        let (frame, hold) = (self.frame, p.memory_frames);
+        let (memory, seen, removed_at) = (&self.memory, &self.seen, &mut self.removed);
         let virtual_depth = &mut self.virtual_depth;
-        let removed = image.modify(|real| {
+        image.modify(|real| {
             virtual_depth.modify(|virt| {
                 virt.fill(NO_READING);
-                let mut removed = 0;
+                let (mut removed, mut restored) = (0, 0);
                 for_each_hit(camera, robot, p.padding_m, |idx, z_in, z_out| {
                     virt[idx] = virt[idx].min(z_in);
                     let d = real[idx];
                     let m = margin + noise * z_in * z_in;
                     if d.is_finite() && d >= z_in - m && d <= z_out + shadow {
-                        real[idx] = NO_READING;
-                        removed += 1;
+                        let r = memory[idx];
+                        let fresh = frame.wrapping_sub(seen[idx]) <= hold;
+                        let keep = fresh && r.is_finite() && r >= d - (margin + noise * d * d);
+                        real[idx] = if keep { r } else { NO_READING };
+                        if removed_at[idx] != frame {
+                            removed_at[idx] = frame;
+                            if keep {
+                                restored += 1;
+                            } else {
+                                removed += 1;
+                            }
+                        }
                     }
                 })
-                .map(|()| removed)
+                .map(|()| (removed, restored))
             })
-        })?;
-        Ok(removed)
+        })
     }
 }
 

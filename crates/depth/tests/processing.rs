@@ -126,7 +126,6 @@ fn robot_alone_leaves_nothing_within_rho_of_its_control_points() {
 fn a_hand_five_cm_from_the_forearm_is_still_seen() {
     let cam = camera();
     let engine = DistanceEngine::new(vec![cam.clone()]).unwrap();
-    let mut proc = FrameProcessor::new(&cam);
     let params = ProcessingParams::default();
     let dist = DistanceParams::default();
     let mut rng = Rng::new(5);
@@ -163,7 +162,8 @@ fn a_hand_five_cm_from_the_forearm_is_still_seen() {
             if drawn < 50 || visible < drawn / 2 {
                 continue; // the hand is out of view or hidden behind the robot
             }
-            proc.process(&cam, &params, &capsules, &mut frame).unwrap();
+            // Each case is a scene of its own: a processor without memory of another.
+            FrameProcessor::new(&cam).process(&cam, &params, &capsules, &mut frame).unwrap();
             kept = kept.min(hand_pixels(&frame) as f64 / visible as f64);
             engine.evaluate(&[&frame], &cps, &dist, &mut out).unwrap();
             // The forearm's control point nearest to the hand.
@@ -339,6 +339,8 @@ fn processing_rejects_bad_input() {
         self_removal: tandem_depth::SelfRemovalParams { shadow_m: 0.5, ..Default::default() },
         ..ok
     };
+    // A fresh processor: this one remembers the wall of the frame before at those pixels.
+    let mut proc = FrameProcessor::new(&cam);
     proc.process(&cam, &deep, &[Capsule::sphere(Vector3::zeros(), 0.3)], &mut near2).unwrap();
     assert_eq!(near2.valid_count(), 0);
 }

@@ -1,15 +1,17 @@
 //! Depth frames rendered beside the control loop: a pool of render threads, each holding the
-//! whole pipeline of every camera — render (robot included), sensor defects, robot removal,
+//! whole pipeline of its cameras — render (robot included), sensor defects, robot removal,
 //! speckle — so that a frame launched at its capture time `t_c` (with the scene and the
 //! robot's configuration at `t_c`) is rendered while the loop runs the control cycles up to
-//! its delivery at `t_c + latency`, and several frames are in flight on several cores.
+//! its delivery at `t_c + latency`, and the cameras' frames are in flight on several cores.
 //!
-//! A frame depends only on its job (scene, robot, seed) and on its camera's fixed noise table,
-//! never on which thread renders it or when: runs repeat exactly for a seed on any machine.
+//! A camera's frames all go to one thread, in launch (capture) order: the shipped processing
+//! keeps an occlusion memory of the camera's earlier frames (docs/depth.md). So a frame
+//! depends only on its job (scene, robot, seed), its camera's fixed noise table and its
+//! camera's earlier frames, never on the number of threads or on timing: runs repeat exactly
+//! for a seed on any machine.
 //! Buffers travel with the jobs and come back for reuse, so steady state does not allocate.
 
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
 use tandem_depth::{Camera, Capsule, DepthError, DepthImage, FrameProcessor, ProcessingParams};
@@ -87,7 +89,8 @@ type Done = (FrameJob, Result<(), DepthError>);
 /// The render threads.
 pub struct FrameFarm {
     cameras: Vec<Camera>,
-    jobs: Option<Sender<FrameJob>>,
+    /// Per thread, its job queue; camera `c`'s frames go to thread `c % threads`.
+    jobs: Vec<Sender<FrameJob>>,
     done: Receiver<Done>,
     /// Frames rendered but not yet asked for (another camera's, or out of order).
     finished: Vec<Done>,
@@ -99,7 +102,8 @@ pub struct FrameFarm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Placement {
     /// As fast as possible: one thread per core, at least two (so a frame renders while the
-    /// loop runs even on one core), at most four (more frames than that are never in flight).
+    /// loop runs even on one core), at most four, and at most one per camera (a camera's
+    /// frames render on one thread, in order).
     #[default]
     Foreground,
     /// Behind a wall-clock loop (a robot link, an operator interface): the threads at the
@@ -160,19 +164,19 @@ impl FrameFarm {
         };
         let first = build()?;
         let cameras = first.iter().map(|p| p.sim.camera().clone()).collect();
-        let (job_tx, job_rx) = channel::<FrameJob>();
-        let job_rx = Arc::new(Mutex::new(job_rx));
         let (done_tx, done) = channel::<Done>();
-        let mut threads = Vec::new();
+        let (mut threads, mut jobs) = (Vec::new(), Vec::new());
         let mut pipelines = Some(first);
         let cpus = placement.cpus();
-        let count = if specs.is_empty() { 0 } else { placement.thread_count(cpus.as_deref()) };
+        let count = placement.thread_count(cpus.as_deref()).min(specs.len());
         for i in 0..count {
             let mut cams = match pipelines.take() {
                 Some(p) => p,
                 None => build()?,
             };
-            let (rx, tx, cpus) = (job_rx.clone(), done_tx.clone(), cpus.clone());
+            let (job_tx, rx) = channel::<FrameJob>();
+            jobs.push(job_tx);
+            let (tx, cpus) = (done_tx.clone(), cpus.clone());
             let thread = std::thread::Builder::new()
                 .name(format!("tandem-render-{i}"))
                 .spawn(move || {
@@ -183,10 +187,7 @@ impl FrameFarm {
                     if placement != Placement::Foreground {
                         tandem_rt::lower_current_thread_priority();
                     }
-                    loop {
-                        // The lock is held only to take the next job.
-                        let job = rx.lock().map_err(|_| ()).and_then(|r| r.recv().map_err(|_| ()));
-                        let Ok(mut frame) = job else { return };
+                    while let Ok(mut frame) = rx.recv() {
                         let result = cams[frame.camera].capture(&mut frame, &params);
                         if tx.send((frame, result)).is_err() {
                             return;
@@ -196,14 +197,7 @@ impl FrameFarm {
                 .map_err(|_| DepthError::InvalidGeometry("cannot start a render thread"))?;
             threads.push(thread);
         }
-        Ok(FrameFarm {
-            cameras,
-            jobs: Some(job_tx),
-            done,
-            finished: Vec::new(),
-            threads,
-            in_flight: 0,
-        })
+        Ok(FrameFarm { cameras, jobs, done, finished: Vec::new(), threads, in_flight: 0 })
     }
 
     /// The calibrated cameras (scenario order).
@@ -216,9 +210,9 @@ impl FrameFarm {
         if frame.camera >= self.cameras.len() {
             return Err(DepthError::InvalidGeometry("frame of an unknown camera"));
         }
-        self.jobs
-            .as_ref()
-            .and_then(|j| j.send(frame).ok())
+        self.jobs[frame.camera % self.jobs.len()]
+            .send(frame)
+            .ok()
             .ok_or(DepthError::InvalidGeometry("the render threads have stopped"))?;
         self.in_flight += 1;
         Ok(())
@@ -272,7 +266,7 @@ impl FrameFarm {
 
 impl Drop for FrameFarm {
     fn drop(&mut self) {
-        self.jobs = None;
+        self.jobs.clear();
         for t in self.threads.drain(..) {
             let _ = t.join();
         }

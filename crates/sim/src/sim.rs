@@ -715,33 +715,45 @@ mod tests {
     use tandem_control::perception::SelfRemoval;
     use tandem_sns::JointBounds;
 
-    /// A frame the simulator delivers is the one `tandem ros` makes of the same raw frame:
-    /// rendered again (same scene, seed, noise table and static scene as the render thread's),
-    /// then cleaned by [`SelfRemoval::process`] with the simulation's joint history at the
-    /// frame's capture time.
+    /// Every frame the simulator delivers is the one `tandem ros` makes of the same raw
+    /// frame: rendered again (same scene, seed, noise table and static scene as the render
+    /// thread's), then cleaned by one [`SelfRemoval`] (its occlusion memory fed the camera's
+    /// frames in order, as the depth thread feeds it) with the simulation's joint history at
+    /// each frame's capture time.
     #[test]
     fn a_frame_is_cleaned_as_tandem_ros_cleans_it() {
         let scenario = Scenario::resolve("experiment-1").unwrap();
         let options = RunOptions { duration_s: Some(2.0), ..RunOptions::default() };
         let mut sim = Simulation::new(&scenario, &options).unwrap();
-        while sim.time() < 1.5 {
-            sim.step().unwrap();
-        }
-        let frame = sim.cameras[0].current.as_ref().expect("camera 0 has delivered");
         let spec = &scenario.camera[0];
         let mut camera = SimCamera::from_spec(spec).unwrap();
         camera.seed_noise(crate::frames::frame_seed(sim.processing_seed, 0, u64::MAX));
         camera.set_static(&sim.world.static_solids()).unwrap();
         let mut raw = DepthImage::for_camera(camera.camera());
-        camera.render(&frame.scene, &mut Rng::new(frame.seed), &mut raw).unwrap();
-        let before = raw.valid_count();
         let model = sim.world.model.clone();
         let mut removal =
             SelfRemoval::new(model, sim.farm.cameras().to_vec(), ProcessingParams::default());
-        removal.process(0, &mut raw, frame.capture_time, &sim.history).unwrap();
-        assert_eq!(raw, frame.image);
-        // The robot was in view: the cleaning removed readings.
-        assert!(raw.valid_count() + 1000 < before, "{} of {before}", raw.valid_count());
+        let (mut version, mut restored) = (0, 0);
+        while sim.time() < 1.5 {
+            sim.step().unwrap();
+            let slot = &sim.cameras[0];
+            if slot.version == version {
+                continue;
+            }
+            assert_eq!(slot.version, version + 1, "a delivered frame was not compared");
+            version = slot.version;
+            let frame = slot.current.as_ref().expect("camera 0 has delivered");
+            camera.render(&frame.scene, &mut Rng::new(frame.seed), &mut raw).unwrap();
+            let before = raw.valid_count();
+            let stats = removal.process(0, &mut raw, frame.capture_time, &sim.history).unwrap();
+            assert_eq!(raw, frame.image, "frame {}", frame.index);
+            // The robot was in view: the cleaning removed readings.
+            assert!(raw.valid_count() + 1000 < before, "{} of {before}", raw.valid_count());
+            restored += stats.restored;
+        }
+        assert!(version > 30, "{version} frames");
+        // The moving arm uncovers and covers the scene behind it: the memory was at work.
+        assert!(restored > 0);
     }
 
     /// The guard between the controller and the simulated robot is counted: with a port whose
