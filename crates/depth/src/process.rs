@@ -24,8 +24,7 @@ pub struct SelfRemovalParams {
     /// Occlusion memory, frames of this camera (0: off). A removed pixel gets back the reading
     /// it had the last time self-removal left it, if that was at most this many frames ago
     /// and not in front of the removed reading by more than the margin (docs/depth.md,
-    /// "Occlusion memory"; equations.md C9). Default `u32::MAX`: no limit (kept for as long
-    /// as the robot keeps the pixel).
+    /// "Occlusion memory"; equations.md C9). Default 15 (0.5 s at 30 Hz).
     pub memory_frames: u32,
 }
 
@@ -36,7 +35,7 @@ impl Default for SelfRemovalParams {
             margin_m: 0.05,
             noise_per_m2: 0.0042,
             shadow_m: 0.05,
-            memory_frames: u32::MAX,
+            memory_frames: 15,
         }
     }
 }

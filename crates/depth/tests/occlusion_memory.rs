@@ -104,8 +104,7 @@ fn a_body_that_left_is_not_brought_back() {
 }
 
 /// A ball behind the link's path, seen, then hidden by the link parked in front of it: it is
-/// kept for `memory_frames` frames and then forgotten; by default (no limit) it is kept for as
-/// long as the link hides it.
+/// kept for `memory_frames` frames and then forgotten (the default's 15 frames included).
 #[test]
 fn a_hidden_body_is_forgotten_after_memory_frames() {
     let cam = Camera::kinect_v1();
@@ -116,7 +115,7 @@ fn a_hidden_body_is_forgotten_after_memory_frames() {
         let mut first = observe(&cam, &[before, ball]);
         proc.process(&cam, &params(memory), &[before], &mut first).unwrap();
         let mut restored = Vec::new();
-        for _ in 0..6 {
+        for _ in 0..20 {
             let mut frame = observe(&cam, &[after, ball]);
             restored
                 .push(proc.process(&cam, &params(memory), &[after], &mut frame).unwrap().restored);
