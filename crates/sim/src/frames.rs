@@ -4,14 +4,16 @@
 //! robot's configuration at `t_c`) is rendered while the loop runs the control cycles up to
 //! its delivery at `t_c + latency`, and the cameras' frames are in flight on several cores.
 //!
-//! A camera's frames all go to one thread, in launch (capture) order: the shipped processing
-//! keeps an occlusion memory of the camera's earlier frames (docs/depth.md). So a frame
-//! depends only on its job (scene, robot, seed), its camera's fixed noise table and its
-//! camera's earlier frames, never on the number of threads or on timing: runs repeat exactly
-//! for a seed on any machine.
+//! Frames render on any thread, in parallel; each camera's shipped processing is one
+//! [`FrameProcessor`] shared by the threads, which clean that camera's frames in launch
+//! (capture) order, one at a time: it keeps an occlusion memory of the camera's earlier frames
+//! (docs/depth.md). So a frame depends only on its job (scene, robot, seed), its camera's fixed
+//! noise table and its camera's earlier frames, never on which thread renders it or when: runs
+//! repeat exactly for a seed on any machine.
 //! Buffers travel with the jobs and come back for reuse, so steady state does not allocate.
 
 use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 
 use tandem_depth::{Camera, Capsule, DepthError, DepthImage, FrameProcessor, ProcessingParams};
@@ -44,6 +46,9 @@ pub struct FrameJob {
     pub image: DepthImage,
     /// The noiseless rendered depth, row-major `width × height` (+∞ = nothing).
     pub truth: Vec<f32>,
+    /// Its number among its camera's launched frames (set by [`FrameFarm::launch`]): the order
+    /// of cleaning.
+    launch: u64,
 }
 
 impl FrameJob {
@@ -60,28 +65,44 @@ impl FrameJob {
             world: Vec::with_capacity(64),
             image: DepthImage::for_camera(camera),
             truth: vec![f32::INFINITY; (intr.width * intr.height) as usize],
+            launch: 0,
         }
     }
 }
 
-/// One camera's pipeline on one render thread.
-struct Pipeline {
-    sim: SimCamera,
+/// One camera's shipped processing, shared by the render threads, and the launch number of the
+/// frame whose turn it is.
+struct Cleaner {
     processor: FrameProcessor,
+    turn: u64,
 }
 
-impl Pipeline {
-    fn capture(
-        &mut self,
-        frame: &mut FrameJob,
-        params: &ProcessingParams,
-    ) -> Result<(), DepthError> {
-        let mut rng = Rng::new(frame.seed);
-        self.sim.render(&frame.scene, &mut rng, &mut frame.image)?;
-        self.sim.swap_truth(&mut frame.truth)?;
-        self.processor.process(self.sim.camera(), params, &frame.robot, &mut frame.image)?;
-        Ok(())
+/// Per camera, its [`Cleaner`] and the signal that the turn moved on.
+type Cleaners = Arc<Vec<(Mutex<Cleaner>, Condvar)>>;
+
+/// Renders `frame` with its camera's simulator (any thread, in parallel), then waits for its
+/// turn at its camera's processor and cleans it there. The turn moves on even when rendering
+/// failed, so a later frame never waits for one that will not come.
+fn capture(
+    sim: &mut SimCamera,
+    cleaners: &Cleaners,
+    frame: &mut FrameJob,
+    params: &ProcessingParams,
+) -> Result<(), DepthError> {
+    let rendered = sim
+        .render(&frame.scene, &mut Rng::new(frame.seed), &mut frame.image)
+        .and_then(|()| sim.swap_truth(&mut frame.truth));
+    let (lock, moved) = &cleaners[frame.camera];
+    let mut cleaner = lock.lock().unwrap_or_else(PoisonError::into_inner);
+    while cleaner.turn != frame.launch {
+        cleaner = moved.wait(cleaner).unwrap_or_else(PoisonError::into_inner);
     }
+    let cleaned = rendered.and_then(|()| {
+        cleaner.processor.process(sim.camera(), params, &frame.robot, &mut frame.image).map(drop)
+    });
+    cleaner.turn += 1;
+    moved.notify_all();
+    cleaned
 }
 
 type Done = (FrameJob, Result<(), DepthError>);
@@ -89,8 +110,9 @@ type Done = (FrameJob, Result<(), DepthError>);
 /// The render threads.
 pub struct FrameFarm {
     cameras: Vec<Camera>,
-    /// Per thread, its job queue; camera `c`'s frames go to thread `c % threads`.
-    jobs: Vec<Sender<FrameJob>>,
+    jobs: Option<Sender<FrameJob>>,
+    /// Per camera, the frames launched so far.
+    launched: Vec<u64>,
     done: Receiver<Done>,
     /// Frames rendered but not yet asked for (another camera's, or out of order).
     finished: Vec<Done>,
@@ -102,8 +124,7 @@ pub struct FrameFarm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Placement {
     /// As fast as possible: one thread per core, at least two (so a frame renders while the
-    /// loop runs even on one core), at most four, and at most one per camera (a camera's
-    /// frames render on one thread, in order).
+    /// loop runs even on one core), at most four (more frames than that are never in flight).
     #[default]
     Foreground,
     /// Behind a wall-clock loop (a robot link, an operator interface): the threads at the
@@ -149,7 +170,7 @@ impl FrameFarm {
         placement: Placement,
     ) -> Result<FrameFarm, DepthError> {
         params.validate()?;
-        let build = || -> Result<Vec<Pipeline>, DepthError> {
+        let build = || -> Result<Vec<SimCamera>, DepthError> {
             specs
                 .iter()
                 .enumerate()
@@ -157,26 +178,37 @@ impl FrameFarm {
                     let mut sim = SimCamera::from_spec(spec)?;
                     sim.seed_noise(frame_seed(noise_seed, i, u64::MAX));
                     sim.set_static(static_solids)?;
-                    let processor = FrameProcessor::new(sim.camera());
-                    Ok(Pipeline { sim, processor })
+                    Ok(sim)
                 })
                 .collect()
         };
         let first = build()?;
-        let cameras = first.iter().map(|p| p.sim.camera().clone()).collect();
+        let cameras: Vec<Camera> = first.iter().map(|sim| sim.camera().clone()).collect();
+        let cleaners: Cleaners = Arc::new(
+            cameras
+                .iter()
+                .map(|c| {
+                    (
+                        Mutex::new(Cleaner { processor: FrameProcessor::new(c), turn: 0 }),
+                        Condvar::new(),
+                    )
+                })
+                .collect(),
+        );
+        let (job_tx, job_rx) = channel::<FrameJob>();
+        let job_rx = Arc::new(Mutex::new(job_rx));
         let (done_tx, done) = channel::<Done>();
-        let (mut threads, mut jobs) = (Vec::new(), Vec::new());
-        let mut pipelines = Some(first);
+        let mut threads = Vec::new();
+        let mut sims = Some(first);
         let cpus = placement.cpus();
-        let count = placement.thread_count(cpus.as_deref()).min(specs.len());
+        let count = if specs.is_empty() { 0 } else { placement.thread_count(cpus.as_deref()) };
         for i in 0..count {
-            let mut cams = match pipelines.take() {
+            let mut cams = match sims.take() {
                 Some(p) => p,
                 None => build()?,
             };
-            let (job_tx, rx) = channel::<FrameJob>();
-            jobs.push(job_tx);
-            let (tx, cpus) = (done_tx.clone(), cpus.clone());
+            let (rx, tx, cpus) = (job_rx.clone(), done_tx.clone(), cpus.clone());
+            let cleaners = cleaners.clone();
             let thread = std::thread::Builder::new()
                 .name(format!("tandem-render-{i}"))
                 .spawn(move || {
@@ -187,8 +219,12 @@ impl FrameFarm {
                     if placement != Placement::Foreground {
                         tandem_rt::lower_current_thread_priority();
                     }
-                    while let Ok(mut frame) = rx.recv() {
-                        let result = cams[frame.camera].capture(&mut frame, &params);
+                    loop {
+                        // The lock is held only to take the next job.
+                        let job = rx.lock().map_err(|_| ()).and_then(|r| r.recv().map_err(|_| ()));
+                        let Ok(mut frame) = job else { return };
+                        let sim = &mut cams[frame.camera];
+                        let result = capture(sim, &cleaners, &mut frame, &params);
                         if tx.send((frame, result)).is_err() {
                             return;
                         }
@@ -197,7 +233,15 @@ impl FrameFarm {
                 .map_err(|_| DepthError::InvalidGeometry("cannot start a render thread"))?;
             threads.push(thread);
         }
-        Ok(FrameFarm { cameras, jobs, done, finished: Vec::new(), threads, in_flight: 0 })
+        Ok(FrameFarm {
+            launched: vec![0; cameras.len()],
+            cameras,
+            jobs: Some(job_tx),
+            done,
+            finished: Vec::new(),
+            threads,
+            in_flight: 0,
+        })
     }
 
     /// The calibrated cameras (scenario order).
@@ -206,14 +250,17 @@ impl FrameFarm {
     }
 
     /// Starts rendering `frame` (its `camera`, `index`, `seed`, `scene` and `robot` filled in).
-    pub fn launch(&mut self, frame: FrameJob) -> Result<(), DepthError> {
+    pub fn launch(&mut self, mut frame: FrameJob) -> Result<(), DepthError> {
         if frame.camera >= self.cameras.len() {
             return Err(DepthError::InvalidGeometry("frame of an unknown camera"));
         }
-        self.jobs[frame.camera % self.jobs.len()]
-            .send(frame)
-            .ok()
+        let frame_camera = frame.camera;
+        frame.launch = self.launched[frame_camera];
+        self.jobs
+            .as_ref()
+            .and_then(|j| j.send(frame).ok())
             .ok_or(DepthError::InvalidGeometry("the render threads have stopped"))?;
+        self.launched[frame_camera] += 1;
         self.in_flight += 1;
         Ok(())
     }
@@ -266,7 +313,7 @@ impl FrameFarm {
 
 impl Drop for FrameFarm {
     fn drop(&mut self) {
-        self.jobs.clear();
+        self.jobs = None;
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
