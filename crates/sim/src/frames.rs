@@ -390,6 +390,52 @@ mod tests {
         assert_eq!(third.image.get(u.round() as u32, v.round() as u32), None);
     }
 
+    /// With the robot moving from frame to frame and twelve frames in flight on the render
+    /// threads at once, every frame is cleaned as one processor fed the frames in order cleans
+    /// it (the occlusion memory sees the camera's frames in launch order), and the memory acted.
+    #[test]
+    fn a_cameras_frames_are_cleaned_in_launch_order() {
+        let mut farm =
+            FrameFarm::new(&[spec()], &[], ProcessingParams::default(), 7, Placement::Foreground)
+                .unwrap();
+        let moving = |i: u64| {
+            let mut f = job(&farm, i, frame_seed(2, 0, i));
+            let y = 0.3 - 0.04 * i as f64;
+            let arm = Capsule {
+                a: Vector3::new(0.0, y, 0.2),
+                b: Vector3::new(0.0, y, 0.9),
+                radius: 0.06,
+            };
+            // The ball behind the arm's path as the camera sees it.
+            f.scene[0] = Solid::sphere(Vector3::new(-0.3, 0.0, 0.5), 0.2);
+            f.scene[1] = Solid::Capsule { a: arm.a, b: arm.b, radius: arm.radius };
+            f.robot[0] = arm;
+            f
+        };
+        let jobs: Vec<FrameJob> = (0..12).map(moving).collect();
+        let mut sim = SimCamera::from_spec(&spec()).unwrap();
+        sim.seed_noise(frame_seed(7, 0, u64::MAX));
+        sim.set_static(&[]).unwrap();
+        let mut processor = FrameProcessor::new(sim.camera());
+        let mut expected = Vec::new();
+        let mut restored = 0;
+        for f in &jobs {
+            let mut raw = DepthImage::for_camera(sim.camera());
+            sim.render(&f.scene, &mut Rng::new(f.seed), &mut raw).unwrap();
+            let params = ProcessingParams::default();
+            restored +=
+                processor.process(sim.camera(), &params, &f.robot, &mut raw).unwrap().restored;
+            expected.push(raw);
+        }
+        assert!(restored > 0, "the moving arm covers the ball it saw");
+        for f in jobs {
+            farm.launch(f).unwrap();
+        }
+        for (i, want) in expected.iter().enumerate() {
+            assert_eq!(&farm.collect(0, i as u64).unwrap().image, want, "frame {i}");
+        }
+    }
+
     #[test]
     fn a_frame_never_launched_is_an_error_not_a_hang() {
         let mut farm =
