@@ -121,10 +121,13 @@ pub struct ProcessStats {
 pub struct FrameProcessor {
     virtual_depth: DepthImage,
     scratch: DepthImage,
+    /// The processed frame before this one.
+    previous: Vec<f32>,
     /// Per pixel (buffer index), the processed reading of the last frame in which
-    /// self-removal did not remove it ([`NO_READING`]: that frame showed nothing there).
+    /// self-removal did not remove it ([`NO_READING`]: that frame showed nothing there), and
+    /// that frame's number. Brought up to date only where self-removal removes a pixel (from
+    /// `previous`, when the frame before did not remove it), so no pass over the whole image.
     memory: Vec<f32>,
-    /// The number of the frame `memory` was taken from, per pixel.
     seen: Vec<u32>,
     /// The number of the last frame in which self-removal removed the pixel.
     removed: Vec<u32>,
@@ -140,6 +143,7 @@ impl FrameProcessor {
         FrameProcessor {
             scratch: virtual_depth.clone(),
             virtual_depth,
+            previous: vec![NO_READING; len],
             memory: vec![NO_READING; len],
             seen: vec![0; len],
             removed: vec![0; len],
@@ -179,20 +183,8 @@ impl FrameProcessor {
         if params.speckle.enabled {
             stats.removed_speckle = speckle_filter(&params.speckle, image, &mut self.scratch);
         }
-        self.remember(image);
+        self.previous.copy_from_slice(image.as_slice());
         Ok(stats)
-    }
-
-    /// Takes this frame's reading into the memory at every pixel self-removal left.
-    fn remember(&mut self, image: &DepthImage) {
-        let frame = self.frame;
-        let pixels = self.memory.iter_mut().zip(self.seen.iter_mut()).zip(&self.removed);
-        for (((memory, seen), &removed), &d) in pixels.zip(image.as_slice()) {
-            if removed != frame {
-                *memory = d;
-                *seen = frame;
-            }
-        }
     }
 
     /// Renders the padded robot into the virtual image and clears the real pixels it explains
@@ -215,7 +207,8 @@ impl FrameProcessor {
     ) -> Result<(usize, usize), DepthError> {
         let (margin, noise, shadow) = (p.margin_m as f32, p.noise_per_m2 as f32, p.shadow_m as f32);
         let (frame, hold) = (self.frame, p.memory_frames);
-        let (memory, seen, removed_at) = (&self.memory, &self.seen, &mut self.removed);
+        let (previous, memory, seen) = (&self.previous, &mut self.memory, &mut self.seen);
+        let removed_at = &mut self.removed;
         let virtual_depth = &mut self.virtual_depth;
         image.modify(|real| {
             virtual_depth.modify(|virt| {
@@ -226,17 +219,21 @@ impl FrameProcessor {
                     let d = real[idx];
                     let m = margin + noise * z_in * z_in;
                     if d.is_finite() && d >= z_in - m && d <= z_out + shadow {
+                        let first = removed_at[idx] != frame;
+                        if first && removed_at[idx] != frame.wrapping_sub(1) {
+                            // Left by the frame before: that frame's reading is the memory.
+                            memory[idx] = previous[idx];
+                            seen[idx] = frame.wrapping_sub(1);
+                        }
+                        removed_at[idx] = frame;
                         let r = memory[idx];
                         let fresh = frame.wrapping_sub(seen[idx]) <= hold;
                         let keep = fresh && r.is_finite() && r >= d - (margin + noise * d * d);
                         real[idx] = if keep { r } else { NO_READING };
-                        if removed_at[idx] != frame {
-                            removed_at[idx] = frame;
-                            if keep {
-                                restored += 1;
-                            } else {
-                                removed += 1;
-                            }
+                        if first && keep {
+                            restored += 1;
+                        } else if first {
+                            removed += 1;
                         }
                     }
                 })

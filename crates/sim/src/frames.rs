@@ -1,6 +1,6 @@
-//! Depth frames rendered beside the control loop: a pool of render threads, each holding the
-//! whole pipeline of its cameras — render (robot included), sensor defects, robot removal,
-//! speckle — so that a frame launched at its capture time `t_c` (with the scene and the
+//! Depth frames rendered beside the control loop: a pool of render threads, each holding every
+//! camera's simulator — render (robot included), sensor defects — and sharing each camera's
+//! shipped processing — robot removal, speckle — so that a frame launched at its capture time `t_c` (with the scene and the
 //! robot's configuration at `t_c`) is rendered while the loop runs the control cycles up to
 //! its delivery at `t_c + latency`, and the cameras' frames are in flight on several cores.
 //!
