@@ -175,9 +175,12 @@ impl DepthImage {
         self.data.chunks_exact(self.stride).map(|r| &r[..self.width as usize])
     }
 
-    /// Lets `f` change the pixels, then recomputes the tile bounds.
-    pub(crate) fn modify<R>(&mut self, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    /// Lets `f` change the pixels or exchange the buffer for one of the same length (the
+    /// self-removal's filter output, without a copy), then recomputes the tile bounds.
+    pub(crate) fn modify<R>(&mut self, f: impl FnOnce(&mut Vec<f32>) -> R) -> R {
+        let len = self.data.len();
         let r = f(&mut self.data);
+        assert_eq!(self.data.len(), len, "a depth image's buffer keeps its length");
         self.update_tiles();
         r
     }

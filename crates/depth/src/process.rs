@@ -115,14 +115,17 @@ pub struct ProcessStats {
 }
 
 /// Workspace of frame processing for one camera: the robot's virtual depth image, the
-/// filter's scratch and the occlusion memory, allocated once. The memory makes it stateful:
-/// give it one camera's frames in capture order.
+/// filter's output buffer and the occlusion memory, allocated once. The memory makes it
+/// stateful: give it one camera's frames in capture order.
 #[derive(Debug, Clone)]
 pub struct FrameProcessor {
     virtual_depth: DepthImage,
-    scratch: DepthImage,
-    /// The processed frame before this one.
+    /// The frame before this one after self-removal and before the speckle filter; the filter
+    /// writes each frame into this buffer and it is then exchanged with the frame's, so no
+    /// frame is copied. Its processed reading at a pixel is [`remembered`] from it.
     previous: Vec<f32>,
+    /// The speckle filter that ran on `previous` (`None`: none did).
+    previous_speckle: Option<SpeckleParams>,
     /// Per pixel (buffer index), the processed reading of the last frame in which
     /// self-removal did not remove it ([`NO_READING`]: that frame showed nothing there), and
     /// that frame's number. Brought up to date only where self-removal removes a pixel (from
@@ -141,9 +144,9 @@ impl FrameProcessor {
         let virtual_depth = DepthImage::for_camera(camera);
         let len = virtual_depth.as_slice().len();
         FrameProcessor {
-            scratch: virtual_depth.clone(),
             virtual_depth,
             previous: vec![NO_READING; len],
+            previous_speckle: None,
             memory: vec![NO_READING; len],
             seen: vec![0; len],
             removed: vec![0; len],
@@ -175,15 +178,26 @@ impl FrameProcessor {
             c.validate()?;
         }
         self.frame = self.frame.wrapping_add(1);
+        let dims = (image.width() as usize, image.height() as usize, image.stride());
+        let speckle =
+            (params.speckle.enabled && params.speckle.min_support > 0).then_some(&params.speckle);
         let mut stats = ProcessStats::default();
-        if !robot.is_empty() {
-            (stats.removed_robot, stats.restored) =
-                self.remove_robot(camera, &params.self_removal, robot, image)?;
-        }
-        if params.speckle.enabled {
-            stats.removed_speckle = speckle_filter(&params.speckle, image, &mut self.scratch);
-        }
-        self.previous.copy_from_slice(image.as_slice());
+        // One pass over the tile bounds at the end (restored readings can lower a depth).
+        image.modify(|data| {
+            if !robot.is_empty() {
+                (stats.removed_robot, stats.restored) =
+                    self.remove_robot(camera, &params.self_removal, robot, data, dims)?;
+            }
+            match speckle {
+                Some(p) => {
+                    stats.removed_speckle = speckle_filter(p, data, &mut self.previous, dims);
+                    std::mem::swap(data, &mut self.previous);
+                }
+                None => self.previous.copy_from_slice(data),
+            }
+            Ok::<_, DepthError>(())
+        })?;
+        self.previous_speckle = speckle.copied();
         Ok(stats)
     }
 
@@ -203,64 +217,79 @@ impl FrameProcessor {
         camera: &Camera,
         p: &SelfRemovalParams,
         robot: &[Capsule],
-        image: &mut DepthImage,
+        real: &mut [f32],
+        dims: (usize, usize, usize),
     ) -> Result<(usize, usize), DepthError> {
         let (margin, noise, shadow) = (p.margin_m as f32, p.noise_per_m2 as f32, p.shadow_m as f32);
         let (frame, hold) = (self.frame, p.memory_frames);
-        let (previous, memory, seen) = (&self.previous, &mut self.memory, &mut self.seen);
+        let (previous, speckle) = (self.previous.as_slice(), self.previous_speckle.as_ref());
+        let (memory, seen) = (&mut self.memory, &mut self.seen);
         let removed_at = &mut self.removed;
-        let virtual_depth = &mut self.virtual_depth;
-        image.modify(|real| {
-            virtual_depth.modify(|virt| {
-                virt.fill(NO_READING);
-                let (mut removed, mut restored) = (0, 0);
-                for_each_hit(camera, robot, p.padding_m, |idx, z_in, z_out| {
-                    virt[idx] = virt[idx].min(z_in);
-                    let d = real[idx];
-                    let m = margin + noise * z_in * z_in;
-                    if d.is_finite() && d >= z_in - m && d <= z_out + shadow {
-                        let first = removed_at[idx] != frame;
-                        if first && removed_at[idx] != frame.wrapping_sub(1) {
-                            // Left by the frame before: that frame's reading is the memory.
-                            memory[idx] = previous[idx];
-                            seen[idx] = frame.wrapping_sub(1);
-                        }
-                        removed_at[idx] = frame;
-                        let r = memory[idx];
-                        let fresh = frame.wrapping_sub(seen[idx]) <= hold;
-                        let keep = fresh && r.is_finite() && r >= d - (margin + noise * d * d);
-                        real[idx] = if keep { r } else { NO_READING };
-                        if first && keep {
-                            restored += 1;
-                        } else if first {
-                            removed += 1;
-                        }
+        self.virtual_depth.modify(|virt| {
+            virt.fill(NO_READING);
+            let (mut removed, mut restored) = (0, 0);
+            for_each_hit(camera, robot, p.padding_m, |idx, z_in, z_out| {
+                virt[idx] = virt[idx].min(z_in);
+                let d = real[idx];
+                let m = margin + noise * z_in * z_in;
+                if d.is_finite() && d >= z_in - m && d <= z_out + shadow {
+                    let first = removed_at[idx] != frame;
+                    if first && removed_at[idx] != frame.wrapping_sub(1) {
+                        // Left by the frame before: that frame's reading is the memory.
+                        memory[idx] = remembered(previous, speckle, dims, idx);
+                        seen[idx] = frame.wrapping_sub(1);
                     }
-                })
-                .map(|()| (removed, restored))
+                    removed_at[idx] = frame;
+                    let r = memory[idx];
+                    let fresh = frame.wrapping_sub(seen[idx]) <= hold;
+                    let keep = fresh && r.is_finite() && r >= d - (margin + noise * d * d);
+                    real[idx] = if keep { r } else { NO_READING };
+                    if first && keep {
+                        restored += 1;
+                    } else if first {
+                        removed += 1;
+                    }
+                }
             })
+            .map(|()| (removed, restored))
         })
     }
 }
 
-/// The minimum-support filter (see [`SpeckleParams`]); `scratch` keeps the input so the
-/// decision of every pixel depends on the unfiltered frame only. Interior pixels go through a
-/// branch-free loop over three row slices (it vectorises); the one-pixel border through the
-/// general loop that clips the neighbourhood.
-fn speckle_filter(p: &SpeckleParams, image: &mut DepthImage, scratch: &mut DepthImage) -> usize {
-    if p.min_support == 0 {
-        return 0;
+/// The processed reading at buffer index `idx` of a frame whose pre-filter pixels are
+/// `previous`: the pixel, or no reading where the speckle filter `speckle` removed it. The
+/// filter's decision depends on the unfiltered frame only, so it is made again here, for the
+/// few pixels the memory takes up, instead of keeping a copy of the filtered frame.
+fn remembered(
+    previous: &[f32],
+    speckle: Option<&SpeckleParams>,
+    dims: (usize, usize, usize),
+    idx: usize,
+) -> f32 {
+    let d = previous[idx];
+    match speckle {
+        Some(p) if !supported(p, previous, dims, idx % dims.2, idx / dims.2) => NO_READING,
+        _ => d,
     }
-    scratch.clone_from(image);
-    let (w, h, stride) = (image.width() as usize, image.height() as usize, image.stride());
-    image.modify(|dst| {
-        #[cfg(target_arch = "x86_64")]
-        if crate::Kernel::Avx2.is_supported() {
-            // SAFETY: the CPU has AVX2 and FMA (checked just above).
-            return unsafe { speckle_pass_avx2(p, scratch.as_slice(), dst, (w, h, stride)) };
-        }
-        speckle_pass(p, scratch.as_slice(), dst, (w, h, stride))
-    })
+}
+
+/// The minimum-support filter (see [`SpeckleParams`]) of `src` into `dst` (same layout, every
+/// pixel written), so the decision of every pixel depends on the unfiltered frame only;
+/// returns the pixels removed. Interior pixels go through a branch-free loop over three row
+/// slices (it vectorises); the one-pixel border through [`supported`], which clips the
+/// neighbourhood.
+fn speckle_filter(
+    p: &SpeckleParams,
+    src: &[f32],
+    dst: &mut [f32],
+    dims: (usize, usize, usize),
+) -> usize {
+    #[cfg(target_arch = "x86_64")]
+    if crate::Kernel::Avx2.is_supported() {
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
+        return unsafe { speckle_pass_avx2(p, src, dst, dims) };
+    }
+    speckle_pass(p, src, dst, dims)
 }
 
 /// [`speckle_pass`] compiled for AVX2 (the same bits: comparisons and counts only).
@@ -275,6 +304,44 @@ fn speckle_pass_avx2(
     speckle_pass(p, src, dst, dims)
 }
 
+/// Whether neighbour reading `n` agrees with depth `d` within `t`, as 0 or 1.
+#[inline(always)]
+fn agree(n: f32, d: f32, t: f32) -> u8 {
+    ((n - d).abs() <= t) as u8
+}
+
+/// The agreement tolerance at depth `d`.
+#[inline(always)]
+fn tolerance(p: &SpeckleParams, d: f32) -> f32 {
+    p.tolerance_m as f32 + p.tolerance_per_m2 as f32 * d * d
+}
+
+/// Whether pixel `(u, v)` of `src` keeps its reading: at least `min_support` of its
+/// neighbours (those inside the image) agree with it. A pixel with no reading keeps it.
+#[inline(always)]
+fn supported(
+    p: &SpeckleParams,
+    src: &[f32],
+    (w, h, stride): (usize, usize, usize),
+    u: usize,
+    v: usize,
+) -> bool {
+    let d = src[v * stride + u];
+    if !d.is_finite() {
+        return true;
+    }
+    let t = tolerance(p, d);
+    let mut support = 0u8;
+    for r in v.saturating_sub(1)..=(v + 1).min(h - 1) {
+        for c in u.saturating_sub(1)..=(u + 1).min(w - 1) {
+            if (r, c) != (v, u) {
+                support += agree(src[r * stride + c], d, t);
+            }
+        }
+    }
+    support >= p.min_support
+}
+
 /// One pass of the filter from `src` into `dst` (same layout); returns the pixels removed.
 #[inline(always)]
 fn speckle_pass(
@@ -283,8 +350,7 @@ fn speckle_pass(
     dst: &mut [f32],
     (w, h, stride): (usize, usize, usize),
 ) -> usize {
-    let (tol, tol2, k) = (p.tolerance_m as f32, p.tolerance_per_m2 as f32, p.min_support);
-    let agree = |n: f32, d: f32, t: f32| ((n - d).abs() <= t) as u8;
+    let k = p.min_support;
     let mut removed = 0;
     // Interior: nine slices of equal length (the neighbours shifted), no bounds checks.
     if w > 2 {
@@ -297,7 +363,7 @@ fn speckle_pass(
             let out = &mut dst[v * stride + 1..][..n];
             for i in 0..n {
                 let d = mc[i];
-                let t = tol + tol2 * d * d;
+                let t = tolerance(p, d);
                 let support = agree(ul[i], d, t)
                     + agree(uc[i], d, t)
                     + agree(ur[i], d, t)
@@ -313,35 +379,64 @@ fn speckle_pass(
                 mc.iter().zip(out.iter()).filter(|(s, o)| s.is_finite() && !o.is_finite()).count();
         }
     }
-    // Border.
-    let mut border = |u: usize, v: usize| {
-        let d = src[v * stride + u];
-        if !d.is_finite() {
-            return;
-        }
-        let t = tol + tol2 * d * d;
-        let mut support = 0u8;
-        for r in v.saturating_sub(1)..=(v + 1).min(h - 1) {
-            for c in u.saturating_sub(1)..=(u + 1).min(w - 1) {
-                if (r, c) != (v, u) {
-                    support += agree(src[r * stride + c], d, t);
-                }
-            }
-        }
-        if support < k {
-            dst[v * stride + u] = NO_READING;
-            removed += 1;
-        }
+    // Border and row padding.
+    let mut border = |dst: &mut [f32], u: usize, v: usize| {
+        let (i, keep) = (v * stride + u, supported(p, src, (w, h, stride), u, v));
+        dst[i] = if keep { src[i] } else { NO_READING };
+        removed += !keep as usize;
     };
     for v in 0..h {
         if v == 0 || v + 1 == h {
-            (0..w).for_each(|u| border(u, v));
+            (0..w).for_each(|u| border(dst, u, v));
         } else {
-            border(0, v);
+            border(dst, 0, v);
             if w > 1 {
-                border(w - 1, v);
+                border(dst, w - 1, v);
             }
         }
+        let pad = v * stride + w..(v + 1) * stride;
+        dst[pad.clone()].copy_from_slice(&src[pad]);
     }
     removed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The memory's filtered reading of the frame before, decided again pixel by pixel, is the
+    /// filter's output bit for bit, at every pixel of frames with speckle, blobs, borders and
+    /// row padding (21 × 13: stride 32).
+    #[test]
+    fn the_remembered_reading_is_the_filtered_one() {
+        let (w, h) = (21usize, 13usize);
+        let stride = w.div_ceil(crate::ROW_ALIGN) * crate::ROW_ALIGN;
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for min_support in 1..=8 {
+            let p = SpeckleParams { min_support, ..SpeckleParams::default() };
+            let mut src = vec![NO_READING; stride * h];
+            for v in 0..h {
+                for u in 0..w {
+                    let x = next();
+                    if x % 3 != 0 {
+                        src[v * stride + u] = [1.0, 1.02, 1.5, 3.0][(x >> 8) as usize % 4];
+                    }
+                }
+            }
+            let mut dst = vec![f32::NAN; stride * h];
+            let removed = speckle_filter(&p, &src, &mut dst, (w, h, stride));
+            assert!(removed > 0 && removed < w * h, "k = {min_support}: {removed} removed");
+            for (idx, out) in dst.iter().enumerate() {
+                let again = remembered(&src, Some(&p), (w, h, stride), idx);
+                assert_eq!(again.to_bits(), out.to_bits(), "k = {min_support}, pixel {idx}");
+            }
+            assert_eq!(remembered(&src, None, (w, h, stride), 5).to_bits(), src[5].to_bits());
+        }
+    }
 }

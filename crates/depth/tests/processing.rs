@@ -276,17 +276,17 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(128))]
 
     /// The filter only removes (never adds nor changes a reading), keeps every pixel of a blob
-    /// of 2×2 or more at one depth, and removes every pixel with fewer than k supporters.
+    /// of 2×2 or more at one depth, and removes every pixel with fewer than k supporters; on
+    /// frames from 1 × 1 to 24 × 18 (rows padded to 16 or 32 pixels, borders, no interior).
     #[test]
-    fn speckle_filter_properties(seed in any::<u64>(), fill in 0.0f64..1.0, k in 0u8..=8) {
-        let (w, h) = (24u32, 18u32);
+    fn speckle_filter_properties(seed in any::<u64>(), fill in 0.0f64..1.0, k in 0u8..=8, w in 1u32..=24, h in 1u32..=18) {
         let mut rng = Rng::new(seed);
         let r = DepthRange { min_m: 0.3, max_m: 5.0 };
         let m: Vec<f32> = (0..w * h).map(|_| if rng.uniform(0.0, 1.0) < fill { [1.0f32, 1.01, 2.0, 3.5][rng.below(4)] } else { 0.0 }).collect();
         let mut img = DepthImage::new(w, h).unwrap();
         img.load_metres(&m, &r).unwrap();
         let before = img.clone();
-        let cam = Camera::new(tandem_depth::Intrinsics { width: w, height: h, fx: 20.0, fy: 20.0, cx: 12.0, cy: 9.0 }, r, nalgebra::Matrix3::identity(), Vector3::zeros()).unwrap();
+        let cam = Camera::new(tandem_depth::Intrinsics { width: w, height: h, fx: 20.0, fy: 20.0, cx: w as f64 / 2.0, cy: h as f64 / 2.0 }, r, nalgebra::Matrix3::identity(), Vector3::zeros()).unwrap();
         let params = ProcessingParams { speckle: SpeckleParams { min_support: k, ..Default::default() }, ..Default::default() };
         FrameProcessor::new(&cam).process(&cam, &params, &[], &mut img).unwrap();
         for v in 0..h {

@@ -159,7 +159,6 @@ impl SimCamera {
     ) -> Result<(), DepthError> {
         let intr = *self.camera.intrinsics();
         self.draw(solids)?;
-        self.noisy.copy_from_slice(&self.truth);
         self.shadows(&intr);
         self.defects(rng);
         out.load_metres(&self.noisy, self.camera.range())
@@ -257,29 +256,27 @@ impl SimCamera {
         }
     }
 
-    /// Projector shadows: a pixel is dark when a nearer surface blocks the projector's ray to
-    /// it. The projector at `+b` along x sees a point of pixel `u`, depth `z` at column
-    /// `u − f b / z`; scanning each row from the right, a pixel whose projector column is not
-    /// left of every column seen so far is shadowed.
+    /// `noisy` = `truth` with the projector's shadows: a pixel is dark when a nearer surface
+    /// blocks the projector's ray to it. The projector at `+b` along x sees a point of pixel
+    /// `u`, depth `z` at column `u − f b / z`; scanning each row from the right, a pixel whose
+    /// projector column is not left of every column seen so far is shadowed.
     fn shadows(&mut self, intr: &Intrinsics) {
         let fb = (intr.fx * self.sensor.baseline_m) as f32;
         if fb <= 0.0 {
+            self.noisy.copy_from_slice(&self.truth);
             return;
         }
         let w = intr.width as usize;
         let cols = &mut self.scratch[..w];
-        for row in self.noisy.chunks_exact_mut(w) {
-            with_simd(|| projector_columns(row, fb, cols));
+        for (row, truth) in self.noisy.chunks_exact_mut(w).zip(self.truth.chunks_exact(w)) {
+            with_simd(|| projector_columns(truth, fb, cols));
             let mut min_col = f32::INFINITY;
             for u in (0..w).rev() {
+                let z = truth[u];
                 // No reading (+∞): column u, never below a finite one to its right … but it
                 // must not shadow or be shadowed, so it is skipped.
-                if row[u] == f32::INFINITY {
-                    continue;
-                }
-                if cols[u] >= min_col {
-                    row[u] = f32::INFINITY;
-                } else {
+                row[u] = if z == f32::INFINITY || cols[u] < min_col { z } else { f32::INFINITY };
+                if z != f32::INFINITY && cols[u] < min_col {
                     min_col = cols[u];
                 }
             }
