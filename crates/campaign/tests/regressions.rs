@@ -142,3 +142,13 @@ fn default_2026_e000559() {
 fn default_2026_e000509() {
     check("default-2026-e000509");
 }
+
+/// Found by the 1000-episode campaign of seed 2026 on the code with the occlusion memory
+/// (docs/validation.md, "What the occlusion memory did at this scale"): the LWR4's link 5
+/// struck the episode's static sphere at 257 mm/s while perceiving it 1–2 cm away (111 slow
+/// cycles inside the person before the memory, 783 with it). Not examined yet.
+#[test]
+#[ignore = "known failure: link 5 into a static sphere at 257 mm/s (docs/validation.md, Findings)"]
+fn default_2026_e000649() {
+    check("default-2026-e000649");
+}
