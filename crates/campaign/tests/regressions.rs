@@ -145,10 +145,12 @@ fn default_2026_e000509() {
 
 /// Found by the 1000-episode campaign of seed 2026 on the code with the occlusion memory
 /// (docs/validation.md, "What the occlusion memory did at this scale"): the LWR4's link 5
-/// struck the episode's static sphere at 257 mm/s while perceiving it 1–2 cm away (111 slow
-/// cycles inside the person before the memory, 783 with it). Not examined yet.
+/// struck the episode's static sphere, once at 257 mm/s while moving away from the operator's
+/// hand, where the one camera had not seen the sphere for seconds (`scripts/hidden-surface`):
+/// the arm stood between them. Without a limit on the memory it is still struck (the struck
+/// part was never seen); 111 slow cycles inside the person before the memory, 783 with it.
 #[test]
-#[ignore = "known failure: link 5 into a static sphere at 257 mm/s (docs/validation.md, Findings)"]
+#[ignore = "known limit: a sphere hidden behind the arm from the only camera (docs/validation.md, Findings)"]
 fn default_2026_e000649() {
     check("default-2026-e000649");
 }
