@@ -1,0 +1,156 @@
+"""`scripts/hidden-surface` (docs/validation.md, "Findings") on analytic cases, and its robot
+and obstacle geometry (Pinocchio, the robot description's capsules, the scenario's solids)
+against Tandem's own ground truth in a replay.
+"""
+import os
+import pathlib
+import runpy
+import subprocess
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BIN = os.environ.get("TANDEM_BIN", str(ROOT / "target" / "debug" / "tandem"))
+HS = runpy.run_path(str(ROOT / "scripts" / "hidden-surface"), run_name="hidden_surface")
+ORIGIN = np.zeros(3)
+
+
+def test_a_rays_interval_in_a_ball_is_the_closed_form():
+    # a capsule whose ends coincide is a ball: rays from the origin at angle θ to its centre's
+    # direction enter and leave it at L cos θ ∓ sqrt(ρ² − L² sin² θ)
+    centre, rho = np.array([0.0, 0.0, 2.0]), 0.3
+    theta = np.linspace(0.0, 0.149, 25)  # up to just inside asin(ρ / L) = 0.1506
+    units = np.stack([np.sin(theta), np.zeros_like(theta), np.cos(theta)], 1)
+    inside, t_in, t_out = HS["ray_interval"](ORIGIN, units, np.full(len(units), 5.0), centre, centre, rho)
+    half = np.sqrt(rho**2 - (2.0 * np.sin(theta)) ** 2)
+    assert inside.all()
+    np.testing.assert_allclose(t_in, 2.0 * np.cos(theta) - half, atol=1e-7)
+    np.testing.assert_allclose(t_out, 2.0 * np.cos(theta) + half, atol=1e-7)
+    # rays that pass beside it, and a ray that ends before reaching it
+    beside = np.stack([np.sin(theta + 0.16), np.zeros_like(theta), np.cos(theta + 0.16)], 1)
+    assert not HS["ray_interval"](ORIGIN, beside, np.full(len(units), 5.0), centre, centre, rho)[0].any()
+    short = HS["ray_interval"](ORIGIN, units[:1], np.array([1.6]), centre, centre, rho)
+    assert not short[0].any()
+
+
+def test_the_part_of_a_sphere_a_camera_faces():
+    # from a point at distance L a sphere of radius R shows the cap (1 − R / L) / 2 of its area
+    points, normals = HS["surface"]({"sphere": {"center": [0.0, 0.0, 2.0], "radius": 0.5}})
+    facing, seen = HS["visibility"]([ORIGIN], [], points, normals)
+    assert abs(facing.mean() - (1 - 0.5 / 2.0) / 2) < 0.01
+    assert (seen == facing).all()  # nothing in the way
+
+
+def test_a_link_in_front_hides_and_one_beside_does_not():
+    points, normals = HS["surface"]({"sphere": {"center": [0.0, 0.0, 2.0], "radius": 0.1}})
+    ball = np.array([0.0, 0.0, 1.0])
+    # at 1 m its 0.1 m radius subtends more than the sphere's 0.1 m at 2 m
+    facing, seen = HS["visibility"]([ORIGIN], [(ball, ball, 0.1)], points, normals)
+    assert facing.sum() > 100 and not seen.any()
+    aside = np.array([0.5, 0.0, 1.0])
+    facing, seen = HS["visibility"]([ORIGIN], [(aside, aside, 0.1)], points, normals)
+    assert (seen == facing).all()
+    # a second camera that sees past the link sees what the first does not
+    facing, seen = HS["visibility"]([ORIGIN, np.array([1.5, 0.0, 2.0])], [(ball, ball, 0.1)], points, normals)
+    assert seen.any() and not seen[((ORIGIN - points) * normals).sum(1) > 0].all()
+
+
+def test_the_self_removals_rule():
+    # a ball of radius 0.05 m at 1 m: padded to 0.08 m; rays at 0.07 rad pass 7 cm from its
+    # centre, through the padding only
+    ball = np.array([0.0, 0.0, 1.0])
+    ray = np.array([np.sin(0.07), 0.0, np.cos(0.07)])
+    t_out = np.cos(0.07) + np.sqrt(0.08**2 - np.sin(0.07) ** 2)  # where the ray leaves the padding
+    depths = np.array([
+        np.cos(0.07) - 0.03,  # in front of the padded link by less than the margin: erased
+        t_out + 0.04,  # behind it by less than shadow_m: erased
+        t_out + 0.2,  # far behind it, not occluded by the link itself: seen
+        np.cos(0.07) - 0.2,  # far in front of it: seen
+    ])
+    points = depths[:, None] * ray
+    facing, seen = HS["visibility"]([ORIGIN], [(ball, ball, 0.05)], points, -np.tile(ray, (4, 1)))
+    assert facing.all()
+    assert seen.tolist() == [False, False, True, True]
+    # through the link itself (at 0.03 rad, 3 cm from its centre): hidden however far behind
+    through = np.array([np.sin(0.03), 0.0, np.cos(0.03)])
+    facing, seen = HS["visibility"]([ORIGIN], [(ball, ball, 0.05)], [2.0 * through], [-through])
+    assert facing.all() and not seen.any()
+
+
+@pytest.fixture(scope="module")
+def replay_e000509(tmp_path_factory):
+    # the regression file of a box struck by the LWR4's upper arm at 6.28 s (docs/validation.md)
+    out = tmp_path_factory.mktemp("e000509")
+    scenario = ROOT / "crates/campaign/tests/regressions/default-2026-e000509.toml"
+    subprocess.run(
+        [BIN, "run", str(scenario), "--duration", "6.4", "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
+        check=True,
+        capture_output=True,
+    )
+    return HS["Replay"](scenario, out / "timeseries.csv", "box1")
+
+
+def test_the_replays_geometry_is_tandems_ground_truth(replay_e000509):
+    # wherever the box is within 5 cm of the arm, its sampled surface's clearance to the
+    # Pinocchio-posed capsules is Tandem's ground-truth clearance (gt_box1) to within the
+    # surface sampling (about 1 cm between points)
+    r = replay_e000509
+    near = [k for k in range(len(r.times)) if r.ground_truth[k] < 0.05]
+    assert len(near) > 50
+    for k in near[:: max(1, len(near) // 60)]:
+        _, clearance = r.struck(k)
+        assert abs(clearance - r.ground_truth[k]) < 0.002, (r.times[k], clearance, r.ground_truth[k])
+    assert [round(t, 3) for t in r.onsets()] == [6.275]
+
+
+def test_the_struck_part_was_hidden(replay_e000509):
+    # the finding the docs draw from this replay: the part struck was hidden for seconds
+    r = replay_e000509
+    k0 = r.cycle(6.275)
+    struck, _ = r.struck(k0)
+    hidden_since = [r.visibility(r.cycle(6.275 - back))[1][struck] for back in (0.0, 0.5, 1.0, 2.0, 3.0)]
+    assert hidden_since == [False] * 5
+
+
+def test_a_path_is_linear_between_waypoints_and_held_outside():
+    # as tandem_sim's Obstacle::offset (docs/scenarios.md, `path`)
+    path = [{"t": 1.0, "offset": [1.0, 0.0, 0.0]}, {"t": 3.0, "offset": [0.0, 0.0, 2.0]}]
+    for t, want in [(0.5, [1, 0, 0]), (1.0, [1, 0, 0]), (2.5, [0.25, 0, 1.5]), (3.0, [0, 0, 2]), (9.0, [0, 0, 2])]:
+        np.testing.assert_allclose(HS["path_offset"](path, t), want, atol=1e-12)
+    np.testing.assert_allclose(HS["path_offset"]([], 2.0), [0, 0, 0])
+
+
+@pytest.mark.parametrize(
+    "solid",
+    [
+        {"sphere": {"center": [0.1, 0.2, 0.3], "radius": 0.1}},
+        {"capsule": {"a": [0.0, 0.0, 0.0], "b": [0.1, 0.0, 0.4], "radius": 0.1}},
+        {"box": {"center": [0.0, 0.1, 0.5], "half_extents": [0.08, 0.06, 0.1], "yaw_deg": 30.0}},
+    ],
+)
+def test_the_surface_samples_lie_on_the_solid_all_round(solid):
+    points, normals = HS["surface"](solid)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-12)
+    rng = np.random.default_rng(5)
+    if "box" in solid:
+        box = solid["box"]
+        yaw = np.radians(box["yaw_deg"])
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+        h = np.array(box["half_extents"])
+        local = (points - box["center"]) @ rot
+        np.testing.assert_allclose(np.abs(local / h).max(1), 1.0, atol=1e-12)
+        u = rng.normal(size=(300, 3))
+        probe = box["center"] + (u / np.abs(u / h).max(1)[:, None]) @ rot.T
+    else:
+        a = np.array(solid.get("capsule", {}).get("a", solid.get("sphere", {}).get("center")))
+        b = np.array(solid.get("capsule", {}).get("b", a))
+        r = (solid.get("capsule") or solid.get("sphere"))["radius"]
+        np.testing.assert_allclose(HS["point_segment_distance"](points, a, b), r, atol=1e-12)
+        # random points of the surface: each has a sample within 2.5 cm
+        raw = a + rng.uniform(0, 1, (300, 1)) * (b - a) + rng.normal(size=(300, 3))
+        t = np.clip(((raw - a) @ (b - a)) / max((b - a) @ (b - a), 1e-12), 0, 1)
+        axis = a + t[:, None] * (b - a)
+        probe = axis + r * (raw - axis) / np.linalg.norm(raw - axis, axis=1)[:, None]
+    gaps = np.linalg.norm(probe[:, None, :] - points[None, :, :], axis=2).min(1)
+    assert gaps.max() < 0.025
