@@ -3,6 +3,7 @@ and obstacle geometry (Pinocchio, the robot description's capsules, the scenario
 against Tandem's own ground truth in a replay.
 """
 import os
+import re
 import pathlib
 import runpy
 import subprocess
@@ -154,3 +155,14 @@ def test_the_surface_samples_lie_on_the_solid_all_round(solid):
         probe = axis + r * (raw - axis) / np.linalg.norm(raw - axis, axis=1)[:, None]
     gaps = np.linalg.norm(probe[:, None, :] - points[None, :, :], axis=2).min(1)
     assert gaps.max() < 0.025
+
+
+def test_the_self_removal_parameters_are_the_shipped_defaults():
+    # the script restates SelfRemovalParams::default (crates/depth/src/process.rs): a change
+    # there must be made here too
+    source = (ROOT / "crates/depth/src/process.rs").read_text()
+    body = source[source.index("impl Default for SelfRemovalParams") :]
+    body = body[: body.index("\n}\n")]
+    for field, value in [("padding_m", HS["PADDING_M"]), ("margin_m", HS["MARGIN_M"]),
+                         ("noise_per_m2", HS["NOISE_PER_M2"]), ("shadow_m", HS["SHADOW_M"])]:
+        assert re.search(rf"\b{field}: {re.escape(repr(value))},", body), field
