@@ -166,3 +166,114 @@ def test_the_self_removal_parameters_are_the_shipped_defaults():
     for field, value in [("padding_m", HS["PADDING_M"]), ("margin_m", HS["MARGIN_M"]),
                          ("noise_per_m2", HS["NOISE_PER_M2"]), ("shadow_m", HS["SHADOW_M"])]:
         assert re.search(rf"\b{field}: {re.escape(repr(value))},", body), field
+
+
+def test_the_smallest_rotation_between_two_directions():
+    rng = np.random.default_rng(8)
+    for u, v in list(rng.normal(size=(20, 2, 3))) + [(np.array([0.0, 0, 1]), np.array([0.0, 0, -1]))]:
+        u, v = u / np.linalg.norm(u), v / np.linalg.norm(v)
+        rot = HS["rotation_between"](u, v)
+        np.testing.assert_allclose(rot @ u, v, atol=1e-12)
+        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
+        assert abs(np.linalg.det(rot) - 1) < 1e-12
+        # the smallest: it turns about u × v, which it leaves where it is
+        w = np.cross(u, v)
+        if np.linalg.norm(w) > 1e-9:
+            np.testing.assert_allclose(rot @ w, w, atol=1e-12)
+
+
+def test_a_body_parts_samples_stay_on_it_and_in_place_as_it_moves():
+    a, b, r = np.array([0.1, 0.0, 1.0]), np.array([0.1, 0.3, 1.1]), 0.04
+    part = HS["Part"](a, b, r)
+    points, normals = part.at(a, b)
+    reference, reference_normals = HS["surface"]({"capsule": {"a": a.tolist(), "b": b.tolist(), "radius": r}}, part.n)
+    np.testing.assert_allclose(points, reference, atol=1e-12)
+    np.testing.assert_allclose(normals, reference_normals, atol=1e-12)
+    # a rigid motion that turns the axis about a line across it, and a shift: every sample
+    # moves with it (a roll about the axis itself is not followed: a capsule does not show it)
+    w = np.cross(b - a, [1.0, 0.0, 0.0])
+    w /= np.linalg.norm(w)
+    k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+    turn = np.eye(3) + np.sin(0.7) * k + (1 - np.cos(0.7)) * k @ k
+    shift = np.array([0.5, -0.2, 0.1])
+    moved, moved_normals = part.at(turn @ a + shift, turn @ b + shift)
+    np.testing.assert_allclose(moved, points @ turn.T + shift, atol=1e-12)
+    np.testing.assert_allclose(moved_normals, normals @ turn.T, atol=1e-12)
+    # a stretch: the samples keep to the surface, the ends' half-spheres keep their size
+    longer = b + 0.1 * (b - a)
+    stretched, _ = part.at(a, longer)
+    np.testing.assert_allclose(HS["point_segment_distance"](stretched, a, longer), r, atol=1e-12)
+    # about 1 cm apart: a random point of the surface has a sample within 1.5 cm
+    rng = np.random.default_rng(2)
+    raw = a + rng.uniform(0, 1, (300, 1)) * (b - a) + rng.normal(size=(300, 3))
+    t = np.clip(((raw - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+    axis = a + t[:, None] * (b - a)
+    probe = axis + r * (raw - axis) / np.linalg.norm(raw - axis, axis=1)[:, None]
+    assert np.linalg.norm(probe[:, None, :] - points[None, :, :], axis=2).min(1).max() < 0.015
+
+
+def test_a_cameras_field_of_view_and_range():
+    # a camera at the origin looking along world +x: camera z = world x, camera x (image
+    # right) = world −y, camera y (image down) = world −z; 525 px focal length, 640 × 480
+    view = HS["camera_view"](ORIGIN, [1.0, 0.0, 0.0])
+    edge_u, edge_v = 320.0 / 525.0, 240.0 / 525.0  # half-widths in tan(angle)
+    z = 2.0
+    inside = [[z, 0, 0], [z, -0.999 * edge_u * z, 0], [z, 0.999 * edge_u * z, 0.999 * edge_v * z], [0.41, 0, 0], [3.99, 0, 0]]
+    outside = [[z, -1.001 * edge_u * z, 0], [z, 0, 1.001 * edge_v * z], [0.39, 0, 0], [4.01, 0, 0], [-z, 0, 0]]
+    assert view(np.array(inside, float)).all()
+    assert not view(np.array(outside, float)).any()
+
+
+def test_another_part_of_the_body_in_front_hides():
+    points, normals = HS["surface"]({"sphere": {"center": [0.0, 0.0, 2.0], "radius": 0.05}})
+    hand = np.array([0.0, 0.0, 1.5])
+    facing, seen = HS["visibility"]([ORIGIN], [], points, normals, others=[(hand, hand, 0.06)])
+    assert facing.sum() > 100 and not seen.any()
+    facing, seen = HS["visibility"]([ORIGIN], [], points, normals, others=[(hand + [0.3, 0, 0], hand + [0.3, 0, 0], 0.06)])
+    assert (seen == facing).all()
+    # out of the camera's field of view: not seen, though nothing is in the way
+    view = HS["camera_view"](ORIGIN, [1.0, 0.0, 0.0])  # looking away from the sphere
+    facing, seen = HS["visibility"]([ORIGIN], [], points, normals, views=[view])
+    assert not facing.any() and not seen.any()
+
+
+@pytest.fixture(scope="module")
+def body_replay_e000559(tmp_path_factory):
+    # the regression file whose LWR4 begins a contact with the person at 6.515 s (link 2)
+    out = tmp_path_factory.mktemp("e000559")
+    scenario = ROOT / "crates/campaign/tests/regressions/default-2026-e000559.toml"
+    subprocess.run(
+        [BIN, "run", str(scenario), "--duration", "6.6", "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
+        check=True,
+        capture_output=True,
+    )
+    examples = pathlib.Path(BIN).parent / "examples" / "body_solids"
+    subprocess.run([str(examples), str(scenario), str(out / "body.csv")], check=True, capture_output=True)
+    return HS["BodyReplay"](scenario, out / "timeseries.csv", out / "body.csv")
+
+
+def test_the_bodys_geometry_is_tandems_ground_truth(body_replay_e000559):
+    # wherever the person is within 5 cm of the arm, the sampled body's clearance to the
+    # Pinocchio-posed capsules is Tandem's ground-truth clearance (gt_human) to within the
+    # sampling; the body file's parts are the world's (body_solids) at the time series' times
+    r = body_replay_e000559
+    # (the body file covers the whole scenario, the run only its first 6.6 s)
+    assert len(r.parts) == 13 and len(r.body_times) >= len(r.times)
+    np.testing.assert_allclose(r.body_times[: len(r.times)], r.times, atol=1e-9)
+    near = [k for k in range(len(r.times)) if r.ground_truth[k] < 0.05]
+    assert len(near) > 20
+    for k in near[:: max(1, len(near) // 20)]:
+        _, _, _, clearance, _ = r.struck(k)
+        assert abs(clearance - r.ground_truth[k]) < 0.002, (r.times[k], clearance, r.ground_truth[k])
+    assert 6.515 in [round(t, 3) for t in r.onsets()]
+
+
+def test_a_person_onsets_struck_part_and_when_it_was_seen(body_replay_e000559):
+    (o,) = HS["person_onsets"](body_replay_e000559, [6.515])
+    assert o["part"] in body_replay_e000559.parts
+    assert abs(o["sample_clearance_m"] - o["ground_truth_m"]) < 0.002
+    assert o["neighbourhood"] > 1
+    # the neighbourhood holds the struck sample, so it is seen no later than the sample
+    if o["point_last_seen_s"] is not None:
+        assert o["neighbourhood_last_seen_s"] is not None
+        assert o["neighbourhood_last_seen_s"] <= o["point_last_seen_s"] + 1e-9
