@@ -269,8 +269,23 @@ def test_the_bodys_geometry_is_tandems_ground_truth(body_replay_e000559):
 
 
 def test_a_person_onsets_struck_part_and_when_it_was_seen(body_replay_e000559):
-    (o,) = HS["person_onsets"](body_replay_e000559, [6.515])
-    assert o["part"] in body_replay_e000559.parts
+    r = body_replay_e000559
+    (o,) = HS["person_onsets"](r, [6.515])
+    # docs/validation.md ("The contacts the robot began with the person"): the left hand,
+    # closing at 0.44 m/s, last seen 0.14 s before the onset
+    assert o["part"] == "left_hand"
+    assert abs(o["part_approach_mps"] - 0.441) < 0.005
+    assert abs(o["point_last_seen_s"] - 0.14) < 0.006
+    # the person's share of the closing over the onset's cycle and the robot's (the arm moved
+    # from k − 1 to k, the part where it was) add up to the ground truth's change
+    k = r.cycle(6.515)
+    j, part, i, _, _ = r.struck(k)
+    point = part.at(*r.body(k - 1)[j][:2])[0][i : i + 1]
+    gap = lambda c: min(HS["point_segment_distance"](point, a, b)[0] - rr for a, b, rr in r.capsules(c))
+    robot_share = gap(k - 1) - gap(k)
+    period = r.times[k] - r.times[k - 1]
+    closing = r.ground_truth[k - 1] - r.ground_truth[k]
+    assert abs(o["part_approach_mps"] * period + robot_share - closing) < 5e-4, (o, robot_share, closing)
     assert abs(o["sample_clearance_m"] - o["ground_truth_m"]) < 0.002
     assert o["neighbourhood"] > 1
     # the neighbourhood holds the struck sample, so it is seen no later than the sample
