@@ -79,16 +79,23 @@ def test_the_self_removals_rule():
     assert facing.all() and not seen.any()
 
 
-@pytest.fixture(scope="module")
-def replay_e000509(tmp_path_factory):
-    # the regression file of a box struck by the LWR4's upper arm at 6.28 s (docs/validation.md)
-    out = tmp_path_factory.mktemp("e000509")
-    scenario = ROOT / "crates/campaign/tests/regressions/default-2026-e000509.toml"
+def replay(tmp_path_factory, episode, duration):
+    """Runs the first `duration` seconds of a regression file of the 1000-episode run: the
+    scenario's path and the output directory."""
+    out = tmp_path_factory.mktemp(episode)
+    scenario = ROOT / f"crates/campaign/tests/regressions/default-2026-{episode}.toml"
     subprocess.run(
-        [BIN, "run", str(scenario), "--duration", "6.4", "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
+        [BIN, "run", str(scenario), "--duration", str(duration), "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
         check=True,
         capture_output=True,
     )
+    return scenario, out
+
+
+@pytest.fixture(scope="module")
+def replay_e000509(tmp_path_factory):
+    # the regression file of a box struck by the LWR4's upper arm at 6.28 s (docs/validation.md)
+    scenario, out = replay(tmp_path_factory, "e000509", 6.4)
     return HS["Replay"](scenario, out / "timeseries.csv", "box1")
 
 
@@ -240,13 +247,7 @@ def test_another_part_of_the_body_in_front_hides():
 @pytest.fixture(scope="module")
 def body_replay_e000559(tmp_path_factory):
     # the regression file whose LWR4 begins a contact with the person at 6.515 s (link 2)
-    out = tmp_path_factory.mktemp("e000559")
-    scenario = ROOT / "crates/campaign/tests/regressions/default-2026-e000559.toml"
-    subprocess.run(
-        [BIN, "run", str(scenario), "--duration", "6.6", "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
-        check=True,
-        capture_output=True,
-    )
+    scenario, out = replay(tmp_path_factory, "e000559", 6.6)
     examples = pathlib.Path(BIN).parent / "examples" / "body_solids"
     subprocess.run([str(examples), str(scenario), str(out / "body.csv")], check=True, capture_output=True)
     return HS["BodyReplay"](scenario, out / "timeseries.csv", out / "body.csv")
