@@ -2,11 +2,13 @@
 and obstacle geometry (Pinocchio, the robot description's capsules, the scenario's solids)
 against Tandem's own ground truth in a replay.
 """
+import csv
 import os
 import re
 import pathlib
 import runpy
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -245,11 +247,17 @@ def test_another_part_of_the_body_in_front_hides():
 
 
 @pytest.fixture(scope="module")
-def body_replay_e000559(tmp_path_factory):
+def body_run_e000559(tmp_path_factory):
     # the regression file whose LWR4 begins a contact with the person at 6.515 s (link 2)
     scenario, out = replay(tmp_path_factory, "e000559", 6.6)
     examples = pathlib.Path(BIN).parent / "examples" / "body_solids"
     subprocess.run([str(examples), str(scenario), str(out / "body.csv")], check=True, capture_output=True)
+    return scenario, out
+
+
+@pytest.fixture(scope="module")
+def body_replay_e000559(body_run_e000559):
+    scenario, out = body_run_e000559
     return HS["BodyReplay"](scenario, out / "timeseries.csv", out / "body.csv")
 
 
@@ -293,3 +301,35 @@ def test_a_person_onsets_struck_part_and_when_it_was_seen(body_replay_e000559):
     if o["point_last_seen_s"] is not None:
         assert o["neighbourhood_last_seen_s"] is not None
         assert o["neighbourhood_last_seen_s"] <= o["point_last_seen_s"] + 1e-9
+
+
+def test_person_onsets_examines_each_onset_the_robot_began(body_run_e000559, body_replay_e000559, tmp_path):
+    # scripts/person-onsets over a campaign directory of one episode whose replay and body file
+    # are already there (so no binary runs): of its events only the robot-caused onset with the
+    # person is examined, as hidden-surface's person mode finds it
+    scenario, run = body_run_e000559
+    campaign, out = tmp_path / "campaign", tmp_path / "out"
+    (campaign / "episodes").mkdir(parents=True)
+    (campaign / "episodes" / "e000559.toml").write_text(scenario.read_text())
+    (out / "runs" / "e000559").mkdir(parents=True)
+    for name in ("timeseries.csv", "body.csv"):
+        (out / "runs" / "e000559" / name).write_bytes((run / name).read_bytes())
+    head = "episode,index,t,body,clearance_m,contact,onset,cause,robot_approach_mps,perceived_m,link,point,point_gap_m,point_perceived_m"
+    events = [
+        '"e000559",559,6.51,"human",0.0004,false,false,"robot",0.0007,0.003,"lwr4_link_2","upper_arm_1",0.05,0.049',
+        '"e000559",559,6.515,"human",-0.0015,true,true,"robot",0.0007,0.003,"lwr4_link_2","upper_arm_1",0.05,0.049',
+        '"e000559",559,6.52,"human",-0.002,true,true,"person",0.0,0.003,"lwr4_link_2","upper_arm_1",0.05,0.049',
+        '"e000559",559,6.525,"box1",-0.002,true,true,"robot",0.001,0.003,"lwr4_link_2","upper_arm_1",0.05,0.049',
+    ]
+    (campaign / "events.csv").write_text("\n".join([head] + events) + "\n")
+    env = {**os.environ, "TANDEM_BIN": "/nonexistent", "BODY_SOLIDS_BIN": "/nonexistent"}
+    done = subprocess.run([sys.executable, str(ROOT / "scripts" / "person-onsets"), str(campaign), str(out), "--jobs", "1"],
+                          check=True, capture_output=True, text=True, env=env)
+    assert "1 onsets in 1 episodes" in done.stdout
+    rows = list(csv.DictReader(open(out / "person_onsets.csv")))
+    (expected,) = HS["person_onsets"](body_replay_e000559, [6.515])
+    assert len(rows) == 1 and rows[0]["t"] == "6.515" and rows[0]["part"] == expected["part"]
+    assert float(rows[0]["part_approach_mps"]) == expected["part_approach_mps"]
+    assert float(rows[0]["point_last_seen_s"]) == expected["point_last_seen_s"]
+    svg = (out / "person_onsets.svg").read_text()
+    assert svg.count("<circle") == 1 + 4  # the onset and the legend's four
