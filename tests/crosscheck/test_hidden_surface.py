@@ -121,6 +121,10 @@ def test_the_struck_part_was_hidden(replay_e000509):
     struck, _ = r.struck(k0)
     hidden_since = [r.visibility(r.cycle(6.275 - back))[1][struck] for back in (0.0, 0.5, 1.0, 2.0, 3.0)]
     assert hidden_since == [False] * 5
+    # and its 2 cm neighbourhood: last seen 1.2 s before, at 5.075 s ("5.1 s", docs/validation.md)
+    near = HS["neighbourhood"](r.points(k0), struck)
+    assert struck in near and len(near) > 1
+    assert [r.visibility(r.cycle(t))[1][near].any() for t in (5.075, 5.175, 5.575)] == [True, False, False]
 
 
 def test_a_path_is_linear_between_waypoints_and_held_outside():
