@@ -337,3 +337,17 @@ def test_person_onsets_examines_each_onset_the_robot_began(body_run_e000559, bod
     assert float(rows[0]["point_last_seen_s"]) == expected["point_last_seen_s"]
     svg = (out / "person_onsets.svg").read_text()
     assert svg.count("<circle") == 1 + 4  # the onset and the legend's four
+
+
+def test_a_body_file_that_does_not_fit_the_run_is_refused(body_run_e000559, tmp_path):
+    # cut short (the run's later cycles have no body), a part missing from a cycle, a NaN
+    scenario, run = body_run_e000559
+    lines = (run / "body.csv").read_text().splitlines()
+    short = lines[: 1 + 13 * 100]
+    missing = lines[:5] + lines[6:]
+    nan = lines[:20] + [",".join(lines[20].split(",")[:2] + ["nan"] + lines[20].split(",")[3:])] + lines[21:]
+    for name, body in [("short", short), ("missing", missing), ("nan", nan)]:
+        path = tmp_path / f"{name}.csv"
+        path.write_text("\n".join(body) + "\n")
+        with pytest.raises(ValueError):
+            HS["BodyReplay"](scenario, run / "timeseries.csv", path)
