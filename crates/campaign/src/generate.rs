@@ -5,7 +5,7 @@
 //! rejects is drawn again from the next stream, and counted.
 
 use nalgebra::{Vector2, Vector3};
-use tandem_control::{ControllerParams, Mode};
+use tandem_control::Mode;
 use tandem_model::{KinematicsData, RobotModel, forward_kinematics};
 use tandem_sim::geometry::Solid;
 use tandem_sim::operator::{Body, OperatorState, resolve_keyframes};
@@ -229,7 +229,7 @@ impl Draw<'_> {
             seed: (seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)) >> 12,
             world: WorldSpec { floor_z: FLOOR_Z },
             robot: RobotSpec { name: robot.name.clone(), q0_deg },
-            controller: ControllerParams { mode: Mode::Follow, ..ControllerParams::default() },
+            controller: self.p.controller.clone(),
             camera,
             tracker,
             operator,

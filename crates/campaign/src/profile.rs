@@ -4,6 +4,7 @@
 use std::path::Path;
 
 use serde::Deserialize;
+use tandem_control::ControllerParams;
 
 use crate::CampaignError;
 
@@ -58,6 +59,11 @@ pub struct Profile {
     pub menu: MenuSpec,
     /// Injected faults.
     pub faults: FaultsSpec,
+    /// The controller's parameters in every episode (the scenario format's `[controller]`,
+    /// docs/scenarios.md); keys left out keep the shipped defaults. Not drawn: a campaign
+    /// judges one configuration.
+    #[serde(default)]
+    pub controller: ControllerParams,
 }
 
 /// A robot and its nominal start.
@@ -342,6 +348,9 @@ impl Profile {
             if r.q0_deg.len() != model.dof() {
                 return Err(format!("`robot` `{}`: q0_deg needs {} values", r.name, model.dof()));
             }
+            self.controller
+                .validate_for(&model)
+                .map_err(|e| format!("`controller` for `{}`: {e}", r.name))?;
         }
         let scalars = [
             ("quiet_tail_s", self.quiet_tail_s),
@@ -379,5 +388,14 @@ mod tests {
         let text = BUILTIN[0].1.replace("size_m = [0.04, 0.12]", "size_m = [0.12, 0.04]");
         let e = Profile::from_toml_str(&text, "x.toml").unwrap_err().to_string();
         assert!(e.contains("obstacles.size_m"), "{e}");
+        for (table, needle) in [
+            ("[controller]\ncontact_margin = 0.5\n", "contact_margin"),
+            ("[controller]\nee_point = \"nose\"\n", "nose"),
+            ("[controller]\ncontact_margn = 0.1\n", "contact_margn"),
+        ] {
+            let text = format!("{}\n{table}", BUILTIN[0].1);
+            let e = Profile::from_toml_str(&text, "x.toml").unwrap_err().to_string();
+            assert!(e.contains(needle), "{table}: {e}");
+        }
     }
 }

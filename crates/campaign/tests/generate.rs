@@ -20,6 +20,23 @@ fn an_episode_is_a_function_of_seed_and_index_and_replays_from_its_file() {
     assert_eq!(a.id, "e000003");
 }
 
+/// A profile's `[controller]` table reaches every episode's file and changes nothing drawn.
+#[test]
+fn the_profiles_controller_table_is_the_episodes_controller() {
+    let default = Profile::resolve("default").unwrap();
+    let text = tandem_campaign::profile::BUILTIN[0].1;
+    let p =
+        Profile::from_toml_str(&format!("{text}\n[controller]\ncontact_margin = 0.1\n"), "p.toml")
+            .unwrap();
+    for index in 0..4 {
+        let (a, b) = (episode(&default, 7, index).unwrap(), episode(&p, 7, index).unwrap());
+        assert_eq!(a.scenario.controller.contact_margin, 0.04);
+        assert_eq!(b.scenario.controller.contact_margin, 0.1);
+        assert!(a.toml.contains("\ncontact_margin = 0.04\n"));
+        assert_eq!(a.toml.replace("\ncontact_margin = 0.04\n", "\ncontact_margin = 0.1\n"), b.toml);
+    }
+}
+
 #[test]
 fn the_default_profile_covers_what_it_promises() {
     let p = Profile::resolve("default").unwrap();
