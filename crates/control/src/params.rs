@@ -119,7 +119,9 @@ pub struct ControllerParams {
     /// velocity bound toward its obstacle is 0 (23) instead of the sigmoid's `1 − f(D) > 0`,
     /// which lets an arm the task drags creep into what it touches (`docs/equations.md`, C10).
     /// Default 0.04: the self-removal padding (0.03, an obstacle that close to the robot is
-    /// erased with it) + 0.01.
+    /// erased with it) + 0.01. 0.10 also covers the self-removal's depth margin: about half
+    /// the contacts on the campaign, no avoidance by redundancy within 10 cm
+    /// (`docs/validation.md`, "A wider contact margin, as a setting").
     pub contact_margin: f64,
     /// Relative rank tolerance of the SNS solver's pseudoinverse: task directions whose
     /// singular value is below this fraction of the largest are treated as lost (a singular
