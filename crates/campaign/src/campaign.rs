@@ -620,7 +620,8 @@ fn read_table<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>, Cam
 }
 
 /// Joins the outputs of shards of one campaign (same seed, profile and episode count, no
-/// episode twice, every episode present) into the outputs of one run in `out`.
+/// episode twice, every episode present, every episode's file with the same `[controller]`)
+/// into the outputs of one run in `out`.
 pub fn merge(out: &Path, dirs: &[&Path]) -> Result<Campaign, CampaignError> {
     let mut merged: Option<Campaign> = None;
     let mut sources = Vec::new();
@@ -695,6 +696,23 @@ pub fn merge(out: &Path, dirs: &[&Path]) -> Result<Campaign, CampaignError> {
             indices.len(),
             c.episodes_total
         )));
+    }
+    // One configuration: a profile's `[controller]` table is not in its name or version, so
+    // the episodes' own files are compared (shards run with different tables are refused).
+    let mut controller: Option<(usize, tandem_control::ControllerParams)> = None;
+    for (index, src) in &sources {
+        let scenario = tandem_sim::Scenario::load(src)
+            .map_err(|e| CampaignError::Merge(format!("{}: {e}", src.display())))?;
+        match &controller {
+            None => controller = Some((*index, scenario.controller)),
+            Some((first, params)) if *params != scenario.controller => {
+                return Err(CampaignError::Merge(format!(
+                    "{}: its [controller] differs from episode {first}'s (shards run with different controller tables)",
+                    src.display()
+                )));
+            }
+            Some(_) => {}
+        }
     }
     let episodes_dir = out.join("episodes");
     std::fs::create_dir_all(&episodes_dir).map_err(|e| CampaignError::io(&episodes_dir, e))?;

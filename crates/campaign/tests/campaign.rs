@@ -169,7 +169,16 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
     }
     // A shard twice is refused.
     assert!(campaign::merge(&dir("twice"), &[&a, &a]).is_err());
-    for d in [whole, a, b, merged] {
+    // So is a shard whose episodes ran another controller configuration.
+    let r = &m.episodes[1];
+    let file = b.join(&r.scenario);
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("\ncontact_margin = 0.04\n"), "{}", r.scenario);
+    std::fs::write(&file, text.replace("\ncontact_margin = 0.04\n", "\ncontact_margin = 0.1\n"))
+        .unwrap();
+    let e = campaign::merge(&dir("mixed"), &[&a, &b]).unwrap_err().to_string();
+    assert!(e.contains("[controller] differs"), "{e}");
+    for d in [whole, a, b, merged, dir("mixed")] {
         let _ = std::fs::remove_dir_all(d);
     }
 }
