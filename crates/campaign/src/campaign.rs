@@ -209,6 +209,8 @@ pub struct Campaign {
     pub events: Vec<EventRow>,
     /// Faults, by episode.
     pub faults: Vec<FaultRow>,
+    /// The controller's parameters every episode ran with (the profile's `[controller]`).
+    pub controller: tandem_control::ControllerParams,
 }
 
 /// Runs `plan` on `jobs` threads, writing each episode's scenario file into
@@ -279,6 +281,7 @@ pub fn run(
         episodes: Vec::with_capacity(indices.len()),
         events: Vec::new(),
         faults: Vec::new(),
+        controller: plan.profile.controller.clone(),
     };
     let mut missing = false;
     for slot in slots {
@@ -653,6 +656,7 @@ pub fn merge(out: &Path, dirs: &[&Path]) -> Result<Campaign, CampaignError> {
                     episodes,
                     events,
                     faults,
+                    controller: Default::default(),
                 })
             }
             Some(c) => {
@@ -713,6 +717,9 @@ pub fn merge(out: &Path, dirs: &[&Path]) -> Result<Campaign, CampaignError> {
             }
             Some(_) => {}
         }
+    }
+    if let Some((_, params)) = controller {
+        c.controller = params;
     }
     let episodes_dir = out.join("episodes");
     std::fs::create_dir_all(&episodes_dir).map_err(|e| CampaignError::io(&episodes_dir, e))?;

@@ -281,6 +281,38 @@ fn opt(v: Option<f64>, scale: f64, unit: &str) -> String {
     v.map_or("—".into(), |v| format!("{:.1} {unit}", v * scale))
 }
 
+/// The parameters of `params` that differ from the shipped ones, as `key = value (shipped
+/// value)`, nested tables' keys dotted (`ssm.v_human`); "the shipped parameters" when none do.
+pub fn controller_changes(params: &tandem_control::ControllerParams) -> String {
+    fn flat(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    flat(&format!("{prefix}{k}."), v, out);
+                }
+            }
+            v => out.push((prefix.trim_end_matches('.').to_owned(), v.to_string())),
+        }
+    }
+    let table = |p: &tandem_control::ControllerParams| {
+        let mut out = Vec::new();
+        if let Ok(v) = toml::Value::try_from(p) {
+            flat("", &v, &mut out);
+        }
+        out
+    };
+    let shipped = table(&tandem_control::ControllerParams::default());
+    let changes: Vec<String> = table(params)
+        .into_iter()
+        .filter_map(|(k, v)| {
+            let was = shipped.iter().find(|(s, _)| *s == k).map(|(_, v)| v.as_str());
+            (was != Some(v.as_str()))
+                .then(|| format!("`{k}` = {v} (shipped {})", was.unwrap_or("—")))
+        })
+        .collect();
+    if changes.is_empty() { "the shipped parameters".into() } else { changes.join(", ") }
+}
+
 /// The report: the campaign, the totals, the faults by kind, the worst episodes with their
 /// replay commands, and the plots.
 pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
@@ -302,6 +334,7 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         t.realtime_factor,
         c.near_contact_m * 1e3
     );
+    let _ = writeln!(s, "Controller: {}.\n", controller_changes(&c.controller));
     let _ = writeln!(s, "| total | value |\n|---|---|");
     let rows: [(&str, String); 17] = [
         ("completed / failed to run", format!("{} / {}", t.completed, t.failed_to_run)),
@@ -408,10 +441,26 @@ const HTML_STYLE: &str = "body{font-family:sans-serif;max-width:64em;margin:2em 
 
 #[cfg(test)]
 mod tests {
-    use super::{html, perceived_class, site_class};
+    use super::{controller_changes, html, perceived_class, site_class};
     use crate::attribution::{Cause, Event};
 
     /// The page carries the report's tables, code and plots as HTML elements.
+    #[test]
+    fn the_report_names_the_controller_parameters_that_are_not_the_shipped_ones() {
+        let shipped = tandem_control::ControllerParams::default();
+        assert_eq!(controller_changes(&shipped), "the shipped parameters");
+        let mut p = shipped.clone();
+        p.contact_margin = 0.1;
+        p.ssm.v_human = 2.0;
+        assert_eq!(
+            controller_changes(&p),
+            format!(
+                "`contact_margin` = 0.1 (shipped 0.04), `ssm.v_human` = 2.0 (shipped {:?})",
+                shipped.ssm.v_human
+            )
+        );
+    }
+
     #[test]
     fn the_html_report_renders_tables_and_plots() {
         let page = html("# T\n\n| total | value |\n|---|---|\n| `a` | 1 |\n\n![plot](p.png)\n");

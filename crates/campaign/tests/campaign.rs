@@ -178,6 +178,23 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         .unwrap();
     let e = campaign::merge(&dir("mixed"), &[&a, &b]).unwrap_err().to_string();
     assert!(e.contains("[controller] differs"), "{e}");
+    // With every file so, the merge is one campaign of that configuration, and says so.
+    for r in &m.episodes {
+        let file = if r.index % 2 == 0 { a.join(&r.scenario) } else { b.join(&r.scenario) };
+        let text = std::fs::read_to_string(&file).unwrap();
+        std::fs::write(
+            &file,
+            text.replace("\ncontact_margin = 0.04\n", "\ncontact_margin = 0.1\n"),
+        )
+        .unwrap();
+    }
+    let m2 = campaign::merge(&dir("mixed"), &[&a, &b]).unwrap();
+    assert_eq!(m2.controller.contact_margin, 0.1);
+    let report = tandem_campaign::report::markdown(&m2, &[]);
+    assert!(report.contains("Controller: `contact_margin` = 0.1 (shipped 0.04)."), "{report}");
+    assert!(
+        tandem_campaign::report::markdown(&m, &[]).contains("Controller: the shipped parameters.")
+    );
     for d in [whole, a, b, merged, dir("mixed")] {
         let _ = std::fs::remove_dir_all(d);
     }
