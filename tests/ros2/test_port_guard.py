@@ -11,8 +11,8 @@ description (read from the URDF here, independently of Tandem): position, veloci
 `|Δq| ≤ V·T` and acceleration `|Δ²q| ≤ A·T²`. Each peer runs in a process of its own (one
 Python interpreter cannot take 7 × 500 callbacks a second: it would drop commands, and a
 dropped command looks like a bound violation), against one `tandem ros` each, `WAVE` cases at
-a time; the peer must have received every command Tandem reports as sent, or the check would
-not be a check.
+a time; the peer must have received exactly the commands Tandem's last status counts, or the
+check would not be a check.
 """
 
 import math
@@ -230,9 +230,10 @@ def test_no_command_leaves_the_bounds_whatever_the_driver_does(tmp_path):
         port, controller, err = o["port"], o["controller"], errors[name]
         assert port, f"{name}: no 'tandem: robot port' status\n{err[-2000:]}"
         # A minute at 200 Hz (the silent case brakes and holds for its 0.5 s), and the peer
-        # received every command Tandem had sent by its last status (nothing lost between).
+        # received exactly the commands Tandem's last status counts: the node publishes every
+        # command its loop counted, then that status, as it stops (docs/ros2.md, "The robot port").
         assert o["commands"] > 0.5 * DURATION / PERIOD, f"{name}: only {o['commands']} commands\n{err[-2000:]}"
-        assert o["commands"] >= int(port["commands"]), f"{name}: the peer lost commands: {o['commands']} of {port}"
+        assert o["commands"] == int(port["commands"]), f"{name}: the peer received {o['commands']} commands, the last status counts {port}"
         assert o["violations"] == 0, f"{name}: {o['violations']} bound violations, first {o['first']}"
         assert port["commands_dropped"] == "0", f"{name}: {port}"
         # A tracking fault (commands delivered late on this loaded machine) stops and resumes

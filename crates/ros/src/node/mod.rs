@@ -338,15 +338,18 @@ impl RosNode {
         &self.inputs
     }
 
-    /// Stops the threads and the control loop and returns the run's figures.
+    /// Stops the control loop, then the threads, and returns the run's figures. In this order
+    /// no command is counted after the output thread has gone: it publishes every command the
+    /// loop handed over, then a last status (the first order left the last commands unpublished
+    /// while `/diagnostics` had counted them; `tests/ros2/test_port_guard.py` caught it).
     pub fn stop(mut self) -> Summary {
+        let control = self.control.take().expect("running");
+        let s = control.stats().clone();
+        control.stop();
         self.stop.store(true, Ordering::Relaxed);
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
-        let control = self.control.take().expect("running");
-        let s = control.stats().clone();
-        control.stop();
         let cycles = s.cycles.load(Ordering::Relaxed);
         Summary {
             cycles,

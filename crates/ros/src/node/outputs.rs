@@ -68,22 +68,7 @@ impl OutputThread {
             let poll = if self.link_joints.is_some() { LINK_JOINT_STATES } else { POLL_TIMEOUT };
             let wait = next_status.saturating_duration_since(Instant::now()).min(poll);
             match self.commands.recv_timeout(wait) {
-                Ok(first) => {
-                    // Every command, in order: the guard's bounds hold between consecutive
-                    // commands, so none may be skipped (a backlog goes out back to back).
-                    let mut next = Some(first);
-                    while let Some(out) = next {
-                        send(&self.outputs.position, || publish::position_command(&out));
-                        send(&self.outputs.trajectory, || {
-                            publish::trajectory_command(
-                                &out,
-                                &self.joint_names,
-                                self.time_from_start,
-                            )
-                        });
-                        next = self.commands.try_recv().ok();
-                    }
-                }
+                Ok(first) => self.publish_commands(Some(first)),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => break,
             }
@@ -106,6 +91,24 @@ impl OutputThread {
                 next_status = (next_status + self.status_period).max(now);
                 self.publish_status();
             }
+        }
+        // The node stops its control loop before this thread (`RosNode::stop`): what it handed
+        // over is published, and a last status counts every command, so that the last
+        // `commands` on `/diagnostics` is what went out.
+        self.publish_commands(None);
+        self.publish_status();
+    }
+
+    /// `first`, then every command waiting in the hand-over, in order: the guard's bounds hold
+    /// between consecutive commands, so none may be skipped (a backlog goes out back to back).
+    fn publish_commands(&mut self, first: Option<StepOutput>) {
+        let mut next = first.or_else(|| self.commands.try_recv().ok());
+        while let Some(out) = next {
+            send(&self.outputs.position, || publish::position_command(&out));
+            send(&self.outputs.trajectory, || {
+                publish::trajectory_command(&out, &self.joint_names, self.time_from_start)
+            });
+            next = self.commands.try_recv().ok();
         }
     }
 
