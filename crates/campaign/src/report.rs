@@ -282,7 +282,8 @@ fn opt(v: Option<f64>, scale: f64, unit: &str) -> String {
 }
 
 /// The parameters of `params` that differ from the shipped ones, as `key = value (shipped
-/// value)`, nested tables' keys dotted (`ssm.v_human`); "the shipped parameters" when none do.
+/// value)`, nested tables' keys dotted (`ssm.v_human`), a key one side leaves unset (an
+/// optional parameter such as `damping`) as `unset`; "the shipped parameters" when none do.
 pub fn controller_changes(params: &tandem_control::ControllerParams) -> String {
     fn flat(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
         match v {
@@ -296,18 +297,23 @@ pub fn controller_changes(params: &tandem_control::ControllerParams) -> String {
     }
     let table = |p: &tandem_control::ControllerParams| {
         let mut out = Vec::new();
-        if let Ok(v) = toml::Value::try_from(p) {
-            flat("", &v, &mut out);
-        }
-        out
+        toml::Value::try_from(p).map(|v| flat("", &v, &mut out)).map(|()| out)
     };
-    let shipped = table(&tandem_control::ControllerParams::default());
-    let changes: Vec<String> = table(params)
+    let (now, shipped) = match (table(params), table(&Default::default())) {
+        (Ok(now), Ok(shipped)) => (now, shipped),
+        (Err(e), _) | (_, Err(e)) => return format!("not listed ({e})"),
+    };
+    let value = |t: &[(String, String)], k: &str| {
+        t.iter().find(|(s, _)| s == k).map_or_else(|| "unset".to_owned(), |(_, v)| v.clone())
+    };
+    let mut keys: Vec<&str> = now.iter().chain(&shipped).map(|(k, _)| k.as_str()).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    let changes: Vec<String> = keys
         .into_iter()
-        .filter_map(|(k, v)| {
-            let was = shipped.iter().find(|(s, _)| *s == k).map(|(_, v)| v.as_str());
-            (was != Some(v.as_str()))
-                .then(|| format!("`{k}` = {v} (shipped {})", was.unwrap_or("—")))
+        .filter_map(|k| {
+            let (v, was) = (value(&now, k), value(&shipped, k));
+            (v != was).then(|| format!("`{k}` = {v} (shipped {was})"))
         })
         .collect();
     if changes.is_empty() { "the shipped parameters".into() } else { changes.join(", ") }
@@ -444,7 +450,8 @@ mod tests {
     use super::{controller_changes, html, perceived_class, site_class};
     use crate::attribution::{Cause, Event};
 
-    /// The page carries the report's tables, code and plots as HTML elements.
+    /// The report's controller line lists exactly the parameters that differ from the shipped
+    /// ones, whichever side leaves one unset.
     #[test]
     fn the_report_names_the_controller_parameters_that_are_not_the_shipped_ones() {
         let shipped = tandem_control::ControllerParams::default();
@@ -459,8 +466,18 @@ mod tests {
                 shipped.ssm.v_human
             )
         );
+        // An optional parameter the shipped table leaves unset.
+        p.damping = Some(2.0);
+        assert!(
+            controller_changes(&p).starts_with(
+                "`contact_margin` = 0.1 (shipped 0.04), `damping` = 2.0 (shipped unset)"
+            ),
+            "{}",
+            controller_changes(&p)
+        );
     }
 
+    /// The page carries the report's tables, code and plots as HTML elements.
     #[test]
     fn the_html_report_renders_tables_and_plots() {
         let page = html("# T\n\n| total | value |\n|---|---|\n| `a` | 1 |\n\n![plot](p.png)\n");

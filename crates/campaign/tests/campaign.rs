@@ -178,6 +178,13 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         .unwrap();
     let e = campaign::merge(&dir("mixed"), &[&a, &b]).unwrap_err().to_string();
     assert!(e.contains("[controller] differs"), "{e}");
+    // An episode file that is no scenario is refused by name, not copied.
+    let broken = a.join(&m.episodes[0].scenario);
+    let kept = std::fs::read_to_string(&broken).unwrap();
+    std::fs::write(&broken, "format = 1\n[controller\n").unwrap();
+    let e = campaign::merge(&dir("mixed"), &[&a, &b]).unwrap_err().to_string();
+    assert!(e.contains(&m.episodes[0].scenario.replace("episodes/", "")), "{e}");
+    std::fs::write(&broken, kept).unwrap();
     // With every file so, the merge is one campaign of that configuration, and says so.
     for r in &m.episodes {
         let file = if r.index % 2 == 0 { a.join(&r.scenario) } else { b.join(&r.scenario) };
