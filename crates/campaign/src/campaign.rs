@@ -314,6 +314,8 @@ pub struct Totals {
     pub bound_violations: u64,
     /// Cycles in which the port's guard braked the controller's command.
     pub guard_interventions: u64,
+    /// Cycles in which the solver fell back to braking (C5).
+    pub solver_fallbacks: u64,
     /// Contacts and clearances.
     #[serde(flatten)]
     pub contacts: Contacts,
@@ -388,6 +390,12 @@ pub const MEASURES: &[Measure] = &[
         lowest: false,
     },
     Measure {
+        key: "solver_fallbacks",
+        title: "cycles the solver fell back to braking",
+        value: |r| nonzero(r.solver_fallbacks),
+        lowest: false,
+    },
+    Measure {
         key: "bound_violations",
         title: "joint bound violations",
         value: |r| nonzero(r.bound_violations),
@@ -441,6 +449,7 @@ impl Campaign {
             failed_to_run: e.iter().filter(|r| !r.completed).count(),
             bound_violations: sum(|r| r.bound_violations),
             guard_interventions: sum(|r| r.guard_interventions),
+            solver_fallbacks: sum(|r| r.solver_fallbacks),
             contacts: e.iter().map(|r| r.contacts).fold(Contacts::default(), Contacts::and),
             faults: self.faults.len(),
             faults_judged: self.faults.iter().filter(|f| f.fault.judged).count(),

@@ -186,6 +186,10 @@ pub struct EpisodeRow {
     /// Cycles in which the guard at the simulated robot's port braked the controller's command
     /// (`summary.json`; docs/controller.md, "The guard at the port").
     pub guard_interventions: u64,
+    /// Cycles in which the solver could not serve the first task and the controller braked
+    /// (`solver_fallback`, docs/equations.md C5): a run of them is a braking; many short runs
+    /// are chatter (docs/sns.md, "The box of the step").
+    pub solver_fallbacks: u64,
     /// Contacts and clearances.
     #[serde(flatten)]
     pub contacts: Contacts,
@@ -314,6 +318,7 @@ impl EpisodeRow {
             bound_violations_velocity: 0,
             bound_violations_acceleration: 0,
             guard_interventions: 0,
+            solver_fallbacks: 0,
             contacts: Contacts::default(),
             faults_late: 0,
             max_reaction_s: None,
@@ -343,6 +348,11 @@ impl EpisodeRow {
             bound_violations_velocity: v.velocity,
             bound_violations_acceleration: v.acceleration,
             guard_interventions: summary.guard_interventions,
+            solver_fallbacks: record
+                .rows
+                .iter()
+                .filter(|r| r.diag.status.contains(StepStatus::SOLVER_FALLBACK))
+                .count() as u64,
             contacts: Contacts::of(events, summary),
             faults_late: faults.iter().filter(|f| f.late).count() as u64,
             max_reaction_s: max_of(faults.iter().filter_map(|f| f.reaction_s)),

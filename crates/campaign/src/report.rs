@@ -342,10 +342,11 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
     );
     let _ = writeln!(s, "Controller: {}.\n", controller_changes(&c.controller));
     let _ = writeln!(s, "| total | value |\n|---|---|");
-    let rows: [(&str, String); 17] = [
+    let rows: [(&str, String); 18] = [
         ("completed / failed to run", format!("{} / {}", t.completed, t.failed_to_run)),
         ("joint bound violations (joint-cycles)", t.bound_violations.to_string()),
         ("guard interventions at the robot port (cycles)", t.guard_interventions.to_string()),
+        ("solver fallbacks to braking (cycles, C5)", t.solver_fallbacks.to_string()),
         ("contacts, robot-caused (cycles)", t.contacts.contacts_robot_caused.to_string()),
         ("contacts, person-caused (cycles)", t.contacts.contacts_person_caused.to_string()),
         (

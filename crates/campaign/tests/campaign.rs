@@ -114,6 +114,7 @@ fn a_small_campaign_is_safe_and_the_same_for_any_jobs_and_shards() {
         "failed_to_run",
         "bound_violations",
         "guard_interventions",
+        "solver_fallbacks",
         "contacts_robot_caused",
         "contacts_person_caused",
         "near_contacts_robot_caused",

@@ -237,13 +237,22 @@ fn an_unreachable_target_is_approached_as_close_as_the_arm_reaches() {
     let shoulder = Vector3::new(0.0, 0.0, 0.3105);
     // The LWR4 stretched: the tool 1 m from the shoulder.
     let reach = 1.0;
-    let mut fallbacks = 0;
+    let (mut fallbacks, mut tool_then, mut jerkiest) = (0, Vector3::zeros(), 0.0f64);
     for k in 0..7000 {
         let mut h = far;
         h.t = lp.t;
+        let before = lp.qd.clone();
         lp.cycle(Some(&h), None);
         if k >= 6000 && lp.ctl.diagnostics().status.contains(StepStatus::SOLVER_FALLBACK) {
             fallbacks += 1;
+        }
+        if k == 6800 {
+            tool_then = lp.ctl.diagnostics().ee_position;
+        }
+        if k > 6800 {
+            let dt = lp.ctl.params().period;
+            let most = before.iter().zip(&lp.qd).map(|(a, b)| ((b - a) / dt).abs());
+            jerkiest = most.fold(jerkiest, f64::max);
         }
     }
     let diag = lp.ctl.diagnostics();
@@ -258,7 +267,12 @@ fn an_unreachable_target_is_approached_as_close_as_the_arm_reaches() {
     assert!(diag.position_error.norm() < 1e-3, "error {} m", diag.position_error.norm());
     let to_requested = (diag.ee_position - requested).norm();
     assert!(to_requested < closest + REACH_MARGIN + 1e-3, "{to_requested} m, closest {closest} m");
-    assert!(lp.qd.iter().all(|v| v.abs() < 1e-3), "not at rest: {:?}", lp.qd);
+    // The tool at rest; the arm may still turn slowly in the null space toward the pointing
+    // cone (the second task), but smoothly: no joint chattering at ±A.
+    let moved = (diag.ee_position - tool_then).norm();
+    assert!(moved < 1e-4, "the tool moved {moved} m in the last second");
+    assert!(lp.qd.iter().all(|v| v.abs() < 1e-2), "not at rest: {:?}", lp.qd);
+    assert!(jerkiest < 0.1, "a joint accelerated at {jerkiest} rad/s² in the last second");
     assert_eq!(fallbacks, 0, "solver fallbacks over the last 5 s");
     assert_eq!(lp.violations, [0, 0, 0]);
 }
@@ -423,4 +437,49 @@ fn bad_parameters_are_refused_with_the_key() {
     assert!(matches!(&e, ParamError::Toml(m) if m.contains("contact_margn")), "{e}");
     let e = ControllerParams::from_toml_str("contact_margin = 0.5\n").unwrap_err();
     assert_eq!(e.key(), "contact_margin");
+}
+
+/// A target that pulls two joints further into their position limits (the iiwa's joints 4 and
+/// 6 at +120° and −120°: the state of the campaign episode `default-2026-e000323` at 1.59 s,
+/// to 7 digits): the arm must leave the limits and close on its target, not chatter on them.
+/// With the box's old continuous braking condition a joint on its limit was let back toward it
+/// and then had to turn round within one period (docs/sns.md, "The box of the step"); the
+/// reversal made the task's drift infeasible every other cycle, C5 braked, and joints 1 and 2
+/// were driven at ±A, 100 times a second, while the target pulled: 100 separate solver
+/// fallbacks and 196 turns on a limit in this second, the tool 0.863 m from its target at the
+/// end against 0.866 m at the start (the episode sat 0.98 m from its target for 2 s doing it).
+/// With the exact condition: no turn on a limit, 12 fallbacks (braking runs while joints 1 and
+/// 2 turn fast: their drift needs joints 4 and 6 to move into their limits), and 0.707 m.
+#[test]
+fn an_arm_held_at_two_joint_limits_does_not_chatter() {
+    let model = RobotModel::builtin("iiwa14").unwrap();
+    let limits: Vec<_> = model.joints.iter().map(|j| j.limits).collect();
+    let q0 = [1.0006938, -0.1255808, -0.8584036, 2.0943949, -1.4808587, -2.094391, 0.0050615];
+    let mut lp = Loop::new(model, ControllerParams::default(), Perception::Disabled, &q0);
+    lp.qd = vec![0.0261799, 0.0261799, -0.0199959, 0.0014649, 0.0062681, -0.0065465, 0.0];
+    let eye = Vector3::new(0.4998518, 0.7115124, 0.8538605);
+    let sight = Vector3::new(0.045091004, -0.98568809, -0.16243702);
+    lp.cycle(Some(&head(lp.t, eye, looking_along(&sight))), None);
+    let start = lp.ctl.diagnostics().position_error.norm();
+    let (mut entries, mut fallback, mut bounces) = (0, false, 0);
+    for k in 0..200 {
+        let h = head(lp.t, eye, looking_along(&sight));
+        let before = lp.qd.clone();
+        lp.cycle(Some(&h), None);
+        let now = lp.ctl.diagnostics().status.contains(StepStatus::SOLVER_FALLBACK);
+        entries += usize::from(now && !fallback);
+        fallback = now;
+        // A joint on a limit that turns round within one cycle (after the first few: the
+        // start state comes from the old rule).
+        for (j, (a, b)) in before.iter().zip(&lp.qd).enumerate() {
+            let l = &limits[j];
+            let on_limit = (lp.q[j] - l.lower).min(l.upper - lp.q[j]) < 1e-6;
+            bounces += usize::from(k > 3 && on_limit && a * b < 0.0 && a.abs().min(b.abs()) > 1e-9);
+        }
+    }
+    let error = lp.ctl.diagnostics().position_error.norm();
+    assert_eq!(bounces, 0, "joints turned round on a limit {bounces} times");
+    assert!(entries <= 20, "{entries} separate solver fallbacks in 1 s");
+    assert!(error < start - 0.1, "the tool stayed {error} m from its target (from {start} m)");
+    assert_eq!(lp.violations, [0, 0, 0]);
 }

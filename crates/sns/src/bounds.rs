@@ -6,8 +6,10 @@
 //!
 //! * hard window `[max(−V, v⁻), min(V, v⁺)]`: the velocity limit and the next-state viability
 //!   bound (from the next state it must still be possible to stop before the position limit
-//!   braking at `A`): `v⁺ = (−AT + √(A²T² + 8AD⁺))/2`, `D⁺ = q_max − q − Tq̇/2`, and the mirror
-//!   `v⁻ = (AT − √(A²T² + 8AD⁻))/2`, `D⁻ = q − q_min + Tq̇/2`;
+//!   braking at `A`, one constant acceleration per period): `v⁺` the largest `v'` with
+//!   `Tv' + D(Tv') ≤ D⁺`, `D⁺ = q_max − q − Tq̇/2`, `D` the guard's braking distance (G4) with
+//!   `c = AT²` (closed form in `viable_speed`), and the mirror `v⁻` from
+//!   `D⁻ = q − q_min + Tq̇/2`;
 //! * intersected with the collision-avoidance velocity bounds `[v_lo, v_hi]` of (23);
 //! * reachable in one step: `[q̇ − AT, q̇ + AT]`.
 //!
@@ -71,11 +73,32 @@ pub struct JointBox {
     pub status: BoxStatus,
 }
 
-/// Largest next velocity from which the joint can still stop before `dist` (`D⁺` of the
-/// module's formulas, `docs/equations.md` C2); `None` when no velocity is viable.
+/// Largest next velocity `v'` from which the joint can still stop before the limit braking at
+/// `A` with the commands it is actually given: one constant acceleration per period, the last
+/// one `−v/T` when less than `A` is left to remove (`docs/sns.md`, "The box of the step").
+/// `dist` is `D⁺` of the module's formulas; `None` when no velocity is viable.
+///
+/// From `v' ≥ 0` the braking steps cover, with the half step `Tv'/2` of the move to the next
+/// state, `g(v') = Tv' + D(Tv')` past `q + Tq̇/2`, `D` the guard's braking distance (G4) with
+/// `c = AT²`: on `[kAT, (k+1)AT)` it is `g(v) = (k+1)Tv − ck(k+1)/2`, continuous and
+/// increasing, so `v⁺ = (D⁺ + ck(k+1)/2)/((k+1)T)` with `k` the largest integer such that
+/// `ck(k+1)/2 ≤ D⁺`. A state a hair too close (`−AT²/8 ≤ D⁺ < 0`, reached only by rounding or
+/// from a measurement) keeps the next position on the limit, moving away: `v⁺ = 2D⁺/T`.
 fn viable_speed(a: f64, t: f64, dist: f64) -> Option<f64> {
-    let disc = a * a * t * t + 8.0 * a * dist;
-    if disc < 0.0 { None } else { Some((-a * t + disc.sqrt()) / 2.0) }
+    let c = a * t * t;
+    if dist < 0.0 {
+        return (dist >= -c / 8.0).then(|| 2.0 * dist / t);
+    }
+    let u = dist / c;
+    let mut k = (((1.0 + 8.0 * u).sqrt() - 1.0) / 2.0).floor().max(0.0);
+    // The square root's rounding can leave `k` one off either way.
+    while k > 0.0 && k * (k + 1.0) / 2.0 > u {
+        k -= 1.0;
+    }
+    while (k + 1.0) * (k + 2.0) / 2.0 <= u {
+        k += 1.0;
+    }
+    Some((dist + c * k * (k + 1.0) / 2.0) / ((k + 1.0) * t))
 }
 
 /// The acceleration box of one joint for this step (see the module doc for the rule).

@@ -29,13 +29,13 @@ fn bang_bang_inside_box_never_leaves_limits() {
     let (mut worst_q, mut worst_v) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
     let states = cases(20_000) / 20;
     for case in 0..states {
-        // A viable start: |q̇| ≤ V and q̇² ≤ 2A·(distance to the limit it moves toward).
+        // A viable start: |q̇| ≤ V and braking from it stops inside the limits.
         let (mut q, mut qd);
         loop {
             q = rng.range(l.q_min, l.q_max);
             qd = rng.range(-l.v_max, l.v_max);
             let room = if qd > 0.0 { l.q_max - q } else { q - l.q_min };
-            if qd * qd <= 2.0 * l.a_max * room {
+            if braking_overrun(&l, q, qd) <= room {
                 break;
             }
         }
@@ -97,26 +97,44 @@ fn full_speed_near_limit_brakes() {
     }
 }
 
+/// How far past `q` (toward the side `v` moves to) the joint still goes when it brakes from
+/// velocity `v` with the commands a controller gives: one constant acceleration per period,
+/// `A` while more than `AT` is left to remove, then the `−v/T` that ends at rest. Simulated
+/// step by step, independent of the module's closed form.
+fn braking_overrun(l: &JointBounds, q: f64, v: f64) -> f64 {
+    let s = v.signum();
+    let (mut p, mut w) = (q, v);
+    while w * s > 0.0 {
+        let a = -s * (w.abs() / T).min(l.a_max);
+        (p, w) = step(p, w, a);
+    }
+    (p - q) * s
+}
+
 /// Where the viability bound binds inside the reachable window, the box's upper edge is it:
-/// the largest next velocity `v` from which braking at `A` still stops at `q_max`, found here
-/// by bisection on that definition (`q + T(q̇ + v)/2 + v²/(2A) ≤ q_max`), not from the
-/// module's closed form. (The tests above only check the box's sign and safety: a more
-/// conservative formula would pass them.)
+/// the largest next velocity `v` from whose next state `q' = q + T(q̇ + v)/2` braking (as
+/// [`braking_overrun`] simulates it) still stops at `q_max`, found by bisection on that
+/// definition. (The tests above only check the box's sign and safety: a more conservative
+/// formula would pass them. The continuous condition `v²/(2A)` the box used before is not it:
+/// it lets the joint closer by up to `AT²/8`, from where it can only stop by turning round.)
 #[test]
 fn the_upper_edge_is_the_last_velocity_that_can_still_stop() {
     let l = lim();
-    let stops =
-        |q: f64, qd: f64, v: f64| q + T * (qd + v) / 2.0 + v * v / (2.0 * l.a_max) <= l.q_max;
+    let stops = |q: f64, qd: f64, v: f64| {
+        let next = q + T * (qd + v) / 2.0;
+        next + braking_overrun(&l, next, v).max(0.0) <= l.q_max
+    };
     let mut rng = Rng(3);
     let mut checked = 0;
     for _ in 0..1000 {
         let qd = rng.range(-1.5, 1.5);
-        // A state from which the next velocity qd + f·AT is the last viable one, f in (−1, 1).
+        // A state from which the next velocity qd + f·AT is the last viable one, f in (−1, 1):
+        // the position from which braking from it ends exactly on the limit.
         let v = qd + rng.range(-0.9, 0.9) * l.a_max * T;
         if v.abs() >= l.v_max || v <= 0.0 {
             continue;
         }
-        let q = l.q_max - T * (qd + v) / 2.0 - v * v / (2.0 * l.a_max);
+        let q = l.q_max - T * (qd + v) / 2.0 - braking_overrun(&l, 0.0, v);
         let (mut lo, mut hi) = (-l.v_max, l.v_max);
         for _ in 0..200 {
             let mid = 0.5 * (lo + hi);
@@ -129,6 +147,32 @@ fn the_upper_edge_is_the_last_velocity_that_can_still_stop() {
         checked += 1;
     }
     assert!(checked > 300, "{checked}");
+}
+
+/// A joint driven at its box's upper edge (the most a solver may ask toward the limit) comes
+/// to rest on the limit without ever turning round, from random speeds and distances, and at
+/// rest there its box no longer lets it move toward the limit. With the old continuous
+/// condition it arrived a hair too close and bounced off the limit every other period, its
+/// velocity alternating in sign (the chatter of `default-2026-e000323`, docs/sns.md).
+#[test]
+fn a_joint_driven_into_its_limit_stops_on_it_without_turning_round() {
+    let l = lim();
+    let mut rng = Rng(5);
+    for _ in 0..500 {
+        let mut qd = rng.range(0.0, l.v_max);
+        let mut q = l.q_max - qd * qd / (2.0 * l.a_max) - rng.range(0.0, 0.3);
+        for k in 0..1000 {
+            let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
+            assert_ne!(b.status, BoxStatus::Outside, "step {k}: q {q} qd {qd}");
+            (q, qd) = step(q, qd, b.upper);
+            // (Rounding on the limit itself can leave 10⁻¹² rad/s the other way.)
+            assert!(qd >= -1e-9, "turned round at step {k}: q {q} qd {qd}");
+            assert!(q <= l.q_max, "crossed at step {k}: q {q}");
+        }
+        assert!(l.q_max - q < 1e-9 && qd < 1e-9, "not at rest on the limit: {q} {qd}");
+        let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
+        assert!(b.upper * T + qd <= 1e-9, "let toward the limit at rest: {b:?}");
+    }
 }
 
 /// States outside the limits, or too fast to stop: the box is a single braking command toward
