@@ -230,3 +230,15 @@ fn random_problems_match_lp_and_stay_in_box() {
     assert!(stats.scaled * 10 >= stats.lp_compared, "{stats:#?}");
     assert!(stats.qp_compared * 10 >= stats.lp_compared * 8, "{stats:#?}");
 }
+
+/// A case drawn by a test run (seed 4376850949348948498): the scale is 0 and joint 7's column
+/// is zero, so the minimum-norm command has `u₇ = 0`, which the solver gives; clarabel left it
+/// at −1.3e-5 (a norm 1.7e-10 above the minimum, within its tolerance), and the comparison
+/// failed until the reference fixed such joints at the box point nearest to 0.
+#[test]
+fn a_joint_the_task_does_not_see_is_compared_at_its_minimiser() {
+    let g = random_problem(&mut Rng(4376850949348948498));
+    let mut stats = Stats::default();
+    check(&g, &mut stats).unwrap();
+    assert_eq!(stats.qp_compared, 1, "{stats:#?}");
+}

@@ -278,7 +278,11 @@ pub fn min_norm_qp(
     let keep: Vec<usize> =
         (0..svd.singular_values.len()).filter(|&i| svd.singular_values[i] > 1e-10 * smax).collect();
     let uu = svd.u.as_ref().unwrap();
-    let me = keep.len();
+    // A joint with a zero column does not enter the task: its minimiser is the box point
+    // nearest to 0, stated as an equality (an interior-point solve leaves such a variable only
+    // as near to it as its tolerance, up to 1e-5 away at 1e-12).
+    let idle: Vec<usize> = (0..n).filter(|&v| j.column(v).iter().all(|&x| x == 0.0)).collect();
+    let me = keep.len() + idle.len();
     let mut dense = vec![vec![0.0; n]; me + 2 * n];
     let mut b = vec![0.0; me + 2 * n];
     for (row, &i) in keep.iter().enumerate() {
@@ -287,6 +291,10 @@ pub fn min_norm_qp(
             dense[row][v] = (0..m).map(|r| c[r] * j[(r, v)]).sum();
         }
         b[row] = c.dot(&rhs);
+    }
+    for (k, &v) in idle.iter().enumerate() {
+        dense[keep.len() + k][v] = 1.0;
+        b[keep.len() + k] = 0.0f64.clamp(lower[v], upper[v]);
     }
     for i in 0..n {
         dense[me + i][i] = 1.0;
