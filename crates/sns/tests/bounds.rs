@@ -120,9 +120,10 @@ fn braking_overrun(l: &JointBounds, q: f64, v: f64) -> f64 {
 #[test]
 fn the_upper_edge_is_the_last_velocity_that_can_still_stop() {
     let l = lim();
+    // Moving away (v ≤ 0) the braking runs away from q_max: only the next position counts.
     let stops = |q: f64, qd: f64, v: f64| {
         let next = q + T * (qd + v) / 2.0;
-        next + braking_overrun(&l, next, v).max(0.0) <= l.q_max
+        next + braking_overrun(&l, next, v.max(0.0)) <= l.q_max
     };
     let mut rng = Rng(3);
     let mut checked = 0;
@@ -159,8 +160,9 @@ fn a_joint_driven_into_its_limit_stops_on_it_without_turning_round() {
     let l = lim();
     let mut rng = Rng(5);
     for _ in 0..500 {
+        // A viable start: from it, braking stops inside the limit (and some way before it).
         let mut qd = rng.range(0.0, l.v_max);
-        let mut q = l.q_max - qd * qd / (2.0 * l.a_max) - rng.range(0.0, 0.3);
+        let mut q = l.q_max - braking_overrun(&l, 0.0, qd) - rng.range(0.0, 0.3);
         for k in 0..1000 {
             let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
             assert_ne!(b.status, BoxStatus::Outside, "step {k}: q {q} qd {qd}");
@@ -172,6 +174,30 @@ fn a_joint_driven_into_its_limit_stops_on_it_without_turning_round() {
         assert!(l.q_max - q < 1e-9 && qd < 1e-9, "not at rest on the limit: {q} {qd}");
         let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
         assert!(b.upper * T + qd <= 1e-9, "let toward the limit at rest: {b:?}");
+    }
+}
+
+/// A state a hair closer to the limit than braking from it allows (`D⁺ = q_max − q − Tq̇/2`
+/// slightly negative: rounding, or a measured state): within `AT²/8` the box keeps the next
+/// position on the limit, moving away (`v' = 2D⁺/T`), and calls the state regular; beyond
+/// that it is non-viable (`Outside`) and the joint stops.
+#[test]
+fn a_state_a_hair_too_close_keeps_the_next_position_on_the_limit() {
+    let l = lim();
+    let c = l.a_max * T * T;
+    let q = l.q_max - 1e-6;
+    for (over, outside) in [(c / 16.0, false), (c / 4.0, true)] {
+        // qd such that D⁺ = −over.
+        let qd = 2.0 * (1e-6 + over) / T;
+        let b = acceleration_box(&l, q, qd, T, (f64::NEG_INFINITY, f64::INFINITY));
+        assert_eq!(b.status == BoxStatus::Outside, outside, "D⁺ = −{over}: {b:?}");
+        let (q1, v1) = step(q, qd, b.upper);
+        if outside {
+            assert!(v1.abs() < 1e-12, "not stopped: {v1}");
+        } else {
+            assert!((v1 - (-2.0 * over / T)).abs() < 1e-9, "next velocity {v1}");
+            assert!((q1 - l.q_max).abs() < 1e-12, "next position {q1}");
+        }
     }
 }
 
