@@ -1,8 +1,10 @@
 //! The inner loop of equation (9) over a pixel window, branch-light and written on fixed-width
 //! lane arrays so that the compiler vectorises it; compiled once for the portable baseline and
-//! once per SIMD extension (`#[target_feature]`), chosen at run time. The variants execute the
-//! same IEEE operations in the same order (no fused multiply-add, lanes tied to absolute image
-//! columns), so their results are bit-identical — and a window gives bit-for-bit the result of
+//! once per SIMD extension (`#[target_feature]`), chosen at run time. Whatever the lane count,
+//! every variant executes the same IEEE operations in the same order: no fused multiply-add,
+//! and one accumulator per column of a tile ([`ROW_ALIGN`] columns, tiles start on multiples of
+//! it), into which each pixel goes in scan order, reduced over the columns in one fixed order. So
+//! all variants give the same bits on every CPU — and a window gives bit-for-bit the result of
 //! the whole image (see `tests/windowing.rs`).
 
 use crate::ROW_ALIGN;
@@ -74,24 +76,27 @@ pub(crate) fn offset<const FRUSTUM: bool>(
     (ax, ay, de - q.dc)
 }
 
-/// Lane accumulators of a scan.
-struct Acc<const L: usize> {
-    min_d2: [f32; L],
-    min_idx: [u32; L],
-    count: [u32; L],
-    sum: [[f32; L]; 3],
+/// Accumulators of a scan, one per column of a tile (the column's index modulo
+/// [`ROW_ALIGN`]), whatever the lane count: a pixel's partial sums land in the same accumulator
+/// in the same order for 8 lanes as for 16, so the float sums (11) round alike.
+struct Acc {
+    min_d2: [f32; ROW_ALIGN],
+    min_idx: [u32; ROW_ALIGN],
+    count: [u32; ROW_ALIGN],
+    sum: [[f32; ROW_ALIGN]; 3],
 }
 
-/// One chunk of `L` pixels starting at buffer index `base`: (9)–(12), (14) per lane, the
-/// square root and division only when a lane is in the danger zone.
+/// One chunk of `L` pixels starting at buffer index `base`, in tile columns `col..col + L`:
+/// (9)–(12), (14) per lane, the square root and division only when a lane is in the danger zone.
 #[inline(always)]
 fn chunk<const L: usize, const FRUSTUM: bool>(
     d: &[f32],
     k: (&[f32], &[f32], &[f32]),
     ky: (f32, f32, f32),
     base: u32,
+    col: usize,
     q: &Query,
-    acc: &mut Acc<L>,
+    acc: &mut Acc,
 ) {
     let (mut ax, mut ay, mut az, mut d2) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
     let mut any = false;
@@ -105,17 +110,18 @@ fn chunk<const L: usize, const FRUSTUM: bool>(
         return;
     }
     for l in 0..L {
+        let c = col + l;
         let inside = d2[l] < q.reach2;
-        acc.count[l] += inside as u32;
-        let better = d2[l] < acc.min_d2[l];
-        acc.min_d2[l] = if better { d2[l] } else { acc.min_d2[l] };
-        acc.min_idx[l] = if better { base + l as u32 } else { acc.min_idx[l] };
+        acc.count[c] += inside as u32;
+        let better = d2[l] < acc.min_d2[c];
+        acc.min_d2[c] = if better { d2[l] } else { acc.min_d2[c] };
+        acc.min_idx[c] = if better { base + l as u32 } else { acc.min_idx[c] };
         // (10): u = a / D, summed for (11); D = 0 has no direction and adds nothing.
         let inv = 1.0 / d2[l].sqrt();
         let add = inside & (d2[l] > 0.0);
-        acc.sum[0][l] += if add { ax[l] * inv } else { 0.0 };
-        acc.sum[1][l] += if add { ay[l] * inv } else { 0.0 };
-        acc.sum[2][l] += if add { az[l] * inv } else { 0.0 };
+        acc.sum[0][c] += if add { ax[l] * inv } else { 0.0 };
+        acc.sum[1][c] += if add { ay[l] * inv } else { 0.0 };
+        acc.sum[2][c] += if add { az[l] * inv } else { 0.0 };
     }
 }
 
@@ -132,11 +138,12 @@ pub(crate) fn scan<const L: usize, const FRUSTUM: bool>(
     q: &Query,
     tiles: Option<&[f32]>,
 ) -> Scan {
-    let mut acc = Acc::<L> {
-        min_d2: [q.reach2; L],
-        min_idx: [u32::MAX; L],
-        count: [0; L],
-        sum: [[0.0; L]; 3],
+    const { assert!(ROW_ALIGN.is_multiple_of(L), "a tile row is a whole number of chunks") };
+    let mut acc = Acc {
+        min_d2: [q.reach2; ROW_ALIGN],
+        min_idx: [u32::MAX; ROW_ALIGN],
+        count: [0; ROW_ALIGN],
+        sum: [[0.0; ROW_ALIGN]; 3],
     };
     // `a_z ≥ skip` ⇒ `a_z² > reach2` with margin for rounding.
     let skip = q.reach2.sqrt() * 1.001 + 1e-6;
@@ -159,36 +166,36 @@ pub(crate) fn scan<const L: usize, const FRUSTUM: bool>(
                 for (c, px) in row.chunks_exact(L).enumerate() {
                     let r = tile + c * L..tile + (c + 1) * L;
                     let k = (&t.kx_c[r.clone()], &t.kx_lo[r.clone()], &t.kx_hi[r]);
-                    chunk::<L, FRUSTUM>(px, k, ky, (base + c * L) as u32, q, &mut acc);
+                    chunk::<L, FRUSTUM>(px, k, ky, (base + c * L) as u32, c * L, q, &mut acc);
                 }
             }
         }
     }
     let Acc { min_d2, min_idx, count, sum: [sx, sy, sz] } = acc;
     let mut out = Scan { min_d2: q.reach2, min_idx: u32::MAX, count: 0, sum: [0.0; 3] };
-    for l in 0..L {
-        if min_d2[l] < out.min_d2 || (min_d2[l] == out.min_d2 && min_idx[l] < out.min_idx) {
-            out.min_d2 = min_d2[l];
-            out.min_idx = min_idx[l];
+    for c in 0..ROW_ALIGN {
+        if min_d2[c] < out.min_d2 || (min_d2[c] == out.min_d2 && min_idx[c] < out.min_idx) {
+            out.min_d2 = min_d2[c];
+            out.min_idx = min_idx[c];
         }
-        out.count += count[l];
-        out.sum[0] += sx[l];
-        out.sum[1] += sy[l];
-        out.sum[2] += sz[l];
+        out.count += count[c];
+        out.sum[0] += sx[c];
+        out.sum[1] += sy[c];
+        out.sum[2] += sz[c];
     }
     out
 }
 
 /// Which compiled variant of the inner loop runs. [`Kernel::detect`] picks the widest the CPU
-/// has; the portable variants run anywhere and give the same bits as the SIMD variant with the
-/// same lane count.
+/// has; all variants give the same bits (the portable ones run anywhere), so a result does not
+/// depend on the CPU it was computed on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kernel {
-    /// Portable code, 8 lanes (bit-identical to [`Kernel::Avx2`]).
+    /// Portable code, 8 lanes.
     Portable8,
     /// x86-64 AVX2 + FMA, 8 lanes.
     Avx2,
-    /// Portable code, 16 lanes (bit-identical to [`Kernel::Avx512`]).
+    /// Portable code, 16 lanes.
     Portable16,
     /// x86-64 AVX-512F, 16 lanes.
     Avx512,

@@ -146,21 +146,25 @@ fn windowed_equals_whole_image_and_reference() {
     assert!(nonempty > compared / 5, "too few points with obstacles nearby: the test is weak");
 }
 
+/// Every variant this CPU runs gives the bits of `Portable8`: the result of an episode does not
+/// depend on the vector width of the machine it runs on (the 16-lane scan once summed (11) in
+/// another order than the 8-lane one, and a campaign shard gave other contacts on AVX-512 than
+/// on AVX2).
 #[test]
-fn simd_variants_equal_their_portable_twins() {
+fn every_kernel_variant_gives_the_same_bits() {
     let mut rng = Rng::new(11);
     let cam = Camera::kinect_v1();
     let frame = common::person_frame(&cam);
-    let mut pairs = vec![];
-    for (simd, portable) in
-        [(Kernel::Avx2, Kernel::Portable8), (Kernel::Avx512, Kernel::Portable16)]
-    {
-        if simd.is_supported() {
-            pairs.push((simd, portable));
+    let mut variants = vec![];
+    for kernel in [Kernel::Avx2, Kernel::Portable16, Kernel::Avx512] {
+        if kernel.is_supported() {
+            variants.push(kernel);
         } else {
-            eprintln!("{simd:?} not supported on this CPU: not compared");
+            eprintln!("{kernel:?} not supported on this CPU: not compared");
         }
     }
+    let engine = DistanceEngine::new(vec![cam.clone()]).unwrap();
+    let mut with_zone = 0;
     for _ in 0..200 {
         let points: Vec<Ball> = (0..5).map(|_| random_point(&mut rng, &cam, &frame)).collect();
         let params = DistanceParams {
@@ -168,18 +172,19 @@ fn simd_variants_equal_their_portable_twins() {
             frustum_correction: rng.below(2) == 1,
             ..Default::default()
         };
-        for &(simd, portable) in &pairs {
-            let (mut a, mut b) = ([PointDistance::default(); 5], [PointDistance::default(); 5]);
-            let e = DistanceEngine::new(vec![cam.clone()]).unwrap();
-            e.clone()
-                .with_kernel(simd)
-                .unwrap()
-                .evaluate(&[&frame], &points, &params, &mut a)
-                .unwrap();
-            e.with_kernel(portable).unwrap().evaluate(&[&frame], &points, &params, &mut b).unwrap();
-            assert_eq!(a, b, "{simd:?} vs {portable:?}");
+        let mut reference = [PointDistance::default(); 5];
+        let portable8 = engine.clone().with_kernel(Kernel::Portable8).unwrap();
+        portable8.evaluate(&[&frame], &points, &params, &mut reference).unwrap();
+        with_zone += reference.iter().filter(|r| r.h > 1).count();
+        for &kernel in &variants {
+            let mut out = [PointDistance::default(); 5];
+            let e = engine.clone().with_kernel(kernel).unwrap();
+            e.evaluate(&[&frame], &points, &params, &mut out).unwrap();
+            assert_eq!(out, reference, "{kernel:?} vs Portable8");
         }
     }
+    eprintln!("{with_zone} points with more than one danger-zone pixel");
+    assert!(with_zone > 100, "too few points whose sums (11) have several terms: the test is weak");
 }
 
 #[test]
