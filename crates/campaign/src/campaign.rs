@@ -314,7 +314,8 @@ pub struct Totals {
     pub bound_violations: u64,
     /// Cycles in which the port's guard braked the controller's command.
     pub guard_interventions: u64,
-    /// Cycles in which the solver fell back to braking (C5).
+    /// Cycles in which the solver could not serve the first task (C5: braking, or the
+    /// command nearest to its drift while nothing is near), or failed.
     pub solver_fallbacks: u64,
     /// Contacts and clearances.
     #[serde(flatten)]
@@ -391,7 +392,7 @@ pub const MEASURES: &[Measure] = &[
     },
     Measure {
         key: "solver_fallbacks",
-        title: "cycles the solver fell back to braking",
+        title: "cycles the solver fell back (C5)",
         value: |r| nonzero(r.solver_fallbacks),
         lowest: false,
     },

@@ -186,9 +186,10 @@ pub struct EpisodeRow {
     /// Cycles in which the guard at the simulated robot's port braked the controller's command
     /// (`summary.json`; docs/controller.md, "The guard at the port").
     pub guard_interventions: u64,
-    /// Cycles in which the solver could not serve the first task and the controller braked
-    /// (`solver_fallback`, docs/equations.md C5): a run of them is a braking; many short runs
-    /// are chatter (docs/sns.md, "The box of the step").
+    /// Cycles in which the solver could not serve the first task (`solver_fallback`,
+    /// docs/equations.md C5: the arm brakes with a body within ρ, else takes the command
+    /// nearest to the task's drift) or failed: many short runs are chatter (docs/sns.md, "The
+    /// box of the step").
     pub solver_fallbacks: u64,
     /// Contacts and clearances.
     #[serde(flatten)]

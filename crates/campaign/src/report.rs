@@ -346,7 +346,7 @@ pub fn markdown(c: &Campaign, plots: &[(String, String)]) -> String {
         ("completed / failed to run", format!("{} / {}", t.completed, t.failed_to_run)),
         ("joint bound violations (joint-cycles)", t.bound_violations.to_string()),
         ("guard interventions at the robot port (cycles)", t.guard_interventions.to_string()),
-        ("solver fallbacks to braking (cycles, C5)", t.solver_fallbacks.to_string()),
+        ("solver fallbacks (cycles, C5)", t.solver_fallbacks.to_string()),
         ("contacts, robot-caused (cycles)", t.contacts.contacts_robot_caused.to_string()),
         ("contacts, person-caused (cycles)", t.contacts.contacts_person_caused.to_string()),
         (

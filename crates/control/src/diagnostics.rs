@@ -32,7 +32,9 @@ impl StepStatus {
     pub const BOX_BRAKING: StepStatus = StepStatus(1 << 5);
     /// A joint is outside its position limits and is brought back.
     pub const OUTSIDE_LIMITS: StepStatus = StepStatus(1 << 6);
-    /// The solver could not be used; the braking command was sent.
+    /// The solver could not serve the first task (C5: the braking command was sent, or with
+    /// nothing perceived within ρ the command nearest to the task's drift), or failed (the
+    /// braking command).
     pub const SOLVER_FALLBACK: StepStatus = StepStatus(1 << 7);
 
     /// The port's command guard replaced the command by braking (docs/controller.md, "The

@@ -12,8 +12,8 @@ use nalgebra::{Matrix3, SMatrix, Vector3};
 use tandem_depth::{Ball, DepthImage, DistanceEngine, DistanceParams, PointDistance};
 use tandem_model::{JointKind, KinematicsData, MAX_DOF, RobotModel, forward_kinematics};
 use tandem_sns::{
-    BoxStatus, FixedProblem, FixedWorkspace, JointBounds, JointBox, MAX_JOINTS, SolverOptions,
-    Status, shape_acceleration_box, solve,
+    BoxStatus, FixedProblem, FixedWorkspace, InfeasibleCommand, JointBounds, JointBox, MAX_JOINTS,
+    SolverOptions, Status, shape_acceleration_box, solve,
 };
 
 use crate::avoidance::RiskBounds;
@@ -459,7 +459,13 @@ impl Controller {
                 .push_task(&jp.columns(0, n), p_ddot_r.as_slice(), ee.point.drift.as_slice())
                 .is_ok()
             && self.problem.push_joint_task(&z[..n]).is_ok();
-        let solution = solve(&self.solver, &self.problem, &mut self.workspace);
+        // C5: with nothing perceived within ρ of the arm, an infeasible drift gets the command
+        // nearest to meeting it; with a body near, or no fresh depth, the arm brakes.
+        let clear = depth_ok && self.distances.iter().all(|d| d.h == 0);
+        let infeasible =
+            if clear { InfeasibleCommand::NearestToDrift } else { InfeasibleCommand::Brake };
+        let solver = SolverOptions { infeasible, ..self.solver };
+        let solution = solve(&solver, &self.problem, &mut self.workspace);
         let mut qdd = [0.0; MAX_DOF];
         if built && solution.command().iter().all(|x| x.is_finite()) {
             qdd[..n].copy_from_slice(solution.command());

@@ -448,8 +448,12 @@ fn bad_parameters_are_refused_with_the_key() {
 /// were driven at ±A, 100 times a second, while the target pulled: 100 separate solver
 /// fallbacks and 196 turns on a limit in this second, the tool 0.863 m from its target at the
 /// end against 0.866 m at the start (the episode sat 0.98 m from its target for 2 s doing it).
-/// With the exact condition: no turn on a limit, 12 fallbacks (braking runs while joints 1 and
-/// 2 turn fast: their drift needs joints 4 and 6 to move into their limits), and 0.707 m.
+/// With the exact condition no joint turns on a limit, but the drift is still infeasible while
+/// joints 1 and 2 turn fast (it needs joints 4 and 6 to move into their limits): when C5 braked
+/// there, its 12 separate braking runs (26 cycles) drove joints 1 and 2 at ±A in alternate
+/// cycles: 47 times a joint's acceleration flipped sign from one cycle to the next at more
+/// than 1 rad/s² each side, the tool 0.707 m from its target at the end. With C5's command
+/// nearest to meeting the drift: 2 runs (40 cycles), 3 such flips, 0.735 m.
 #[test]
 fn an_arm_held_at_two_joint_limits_does_not_chatter() {
     let model = RobotModel::builtin("iiwa14").unwrap();
@@ -461,7 +465,9 @@ fn an_arm_held_at_two_joint_limits_does_not_chatter() {
     let sight = Vector3::new(0.045091004, -0.98568809, -0.16243702);
     lp.cycle(Some(&head(lp.t, eye, looking_along(&sight))), None);
     let start = lp.ctl.diagnostics().position_error.norm();
-    let (mut entries, mut fallback, mut bounces) = (0, false, 0);
+    let period = lp.ctl.params().period;
+    let (mut entries, mut fallback, mut bounces, mut flips) = (0, false, 0, 0);
+    let mut last_qdd: Option<Vec<f64>> = None;
     for k in 0..200 {
         let h = head(lp.t, eye, looking_along(&sight));
         let before = lp.qd.clone();
@@ -470,16 +476,29 @@ fn an_arm_held_at_two_joint_limits_does_not_chatter() {
         entries += usize::from(now && !fallback);
         fallback = now;
         // A joint on a limit that turns round within one cycle (after the first few: the
-        // start state comes from the old rule).
+        // start state comes from the old rule). The old rule's turns were at ~AT/2 = 0.03
+        // rad/s; a joint 5e-10 rad short of its limit may creep at 2e-7 rad/s either way.
         for (j, (a, b)) in before.iter().zip(&lp.qd).enumerate() {
             let l = &limits[j];
             let on_limit = (lp.q[j] - l.lower).min(l.upper - lp.q[j]) < 1e-6;
-            bounces += usize::from(k > 3 && on_limit && a * b < 0.0 && a.abs().min(b.abs()) > 1e-9);
+            bounces += usize::from(k > 3 && on_limit && a * b < 0.0 && a.abs().min(b.abs()) > 1e-6);
         }
+        // Chatter: a joint's acceleration flips sign from one cycle to the next, > 1 rad/s²
+        // on both sides.
+        let qdd: Vec<f64> = before.iter().zip(&lp.qd).map(|(a, b)| (b - a) / period).collect();
+        if let Some(last) = &last_qdd {
+            flips += last
+                .iter()
+                .zip(&qdd)
+                .filter(|(a, b)| *a * *b < 0.0 && a.abs().min(b.abs()) > 1.0)
+                .count();
+        }
+        last_qdd = Some(qdd);
     }
     let error = lp.ctl.diagnostics().position_error.norm();
     assert_eq!(bounces, 0, "joints turned round on a limit {bounces} times");
-    assert!(entries <= 20, "{entries} separate solver fallbacks in 1 s");
+    assert!(flips <= 6, "accelerations flipped sign {flips} times between cycles");
+    assert!(entries <= 5, "{entries} separate solver fallbacks in 1 s");
     assert!(error < start - 0.1, "the tool stayed {error} m from its target (from {start} m)");
     assert_eq!(lp.violations, [0, 0, 0]);
 }

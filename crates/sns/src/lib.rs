@@ -33,7 +33,9 @@ pub use problem::{
     DynProblem, FixedJoints, FixedProblem, FixedRows, InputError, MAX_JOINTS, MAX_MAGNITUDE,
     MAX_TASK_DIM, MAX_TASKS, Problem, TaskKind,
 };
-pub use solver::{LevelStatus, Solution, SolverOptions, Status, Workspace, solve};
+pub use solver::{
+    InfeasibleCommand, LevelStatus, Solution, SolverOptions, Status, Workspace, solve,
+};
 
 /// Workspace for a [`FixedProblem`].
 pub type FixedWorkspace = Workspace<FixedJoints, FixedRows>;

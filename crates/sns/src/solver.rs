@@ -30,12 +30,28 @@ pub struct SolverOptions {
     /// Iteration cap of each level (saturations + releases); reaching it gives
     /// [`Status::Degenerate`] with the feasible command found so far.
     pub max_iterations: usize,
+    /// The command when the primary task's drift cannot be met inside the box (C5).
+    pub infeasible: InfeasibleCommand,
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { rank_tol: 1e-10, max_iterations: 64 }
+        Self { rank_tol: 1e-10, max_iterations: 64, infeasible: InfeasibleCommand::Brake }
     }
+}
+
+/// What [`solve`] commands when not even the primary task's drift can be met inside the box
+/// ([`Status::Infeasible`], docs/equations.md C5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum InfeasibleCommand {
+    /// The braking command of [`Problem::set_box`](crate::Problem::set_box).
+    #[default]
+    Brake,
+    /// The command of the box nearest to meeting the drift (least squares): continuous with
+    /// the feasible solutions at the boundary of feasibility, where braking is not (the
+    /// braking cycle's state is feasible again, and the arm chatters between the two). The
+    /// braking command if the search hits twice the iteration cap.
+    NearestToDrift,
 }
 
 /// Overall outcome of a solve.
@@ -47,7 +63,8 @@ pub enum Status {
     /// not applied.
     Scaled,
     /// Even the drift of the primary task (scale 0) cannot be met inside the box: the command
-    /// is the braking command (inside the box), all scales 0.
+    /// is the braking command or the box's command nearest to meeting the drift, as
+    /// [`SolverOptions::infeasible`] says; all scales 0, lower levels not applied.
     Infeasible,
     /// The primary level hit the iteration cap. While raising the scale: the command is inside
     /// the box and meets the primary task at the (possibly sub-optimal) scale reported; before
@@ -330,6 +347,20 @@ where
             }
         };
         match first {
+            Err(Status::Infeasible)
+                if opts.infeasible == InfeasibleCommand::NearestToDrift
+                    && nearest_to_drift(opts, problem, t, ws) =>
+            {
+                // C5: the box's command nearest to meeting the drift, all scales 0.
+                for i in 0..n {
+                    ws.solution.command[i] =
+                        crate::clamp(ws.x[i], problem.lower[i], problem.upper[i]);
+                }
+                ws.solution.status = Status::Infeasible;
+                ws.solution.iterations = ws.iterations;
+                ws.solution.levels[0] = LevelStatus::NotApplied;
+                return &ws.solution;
+            }
             Err(st) => {
                 brake(problem, ws, st);
                 ws.solution.levels[0] = LevelStatus::NotApplied;
@@ -479,6 +510,157 @@ where
     }
     let st = if ws.s < 1.0 { Status::Scaled } else { Status::Ok };
     Ok(finish_primary(opts, p, t, ws, st, certified))
+}
+
+/// C5: when no command of the box meets the primary task's drift (`J u + c = 0`), the command
+/// of the box nearest to meeting it, `u ∈ argmin ‖J u + c‖` over the box, into `ws.x`. Bounded
+/// least squares by active sets: from the box point nearest 0, the free joints take the
+/// minimum-norm least-squares step toward the target, shortened at the first bound they reach
+/// (that joint is held there); after a full step, the held joint whose column has the largest
+/// component along the residual on its improving side is released. The residual never grows
+/// and a released joint moves inward (its column has a component outside the free joints'
+/// range), so the loop ends at the optimality conditions: every held joint's column pushes
+/// the residual toward its bound. `false` when it does not end within twice the iteration cap.
+fn nearest_to_drift<N: Dim, M: Dim>(
+    opts: &SolverOptions,
+    p: &Problem<N, M>,
+    t: &Task<N, M>,
+    ws: &mut Workspace<N, M>,
+) -> bool
+where
+    DefaultAllocator: SnsAllocator<N, M>,
+{
+    let (n, m) = (p.n, t.m);
+    for i in 0..n {
+        let (lo, hi) = (p.lower[i], p.upper[i]);
+        ws.x[i] = crate::clamp(0.0, lo, hi);
+        ws.state[i] = if lo == hi {
+            FIXED
+        } else if ws.x[i] == lo {
+            AT_LOWER
+        } else if ws.x[i] == hi {
+            AT_UPPER
+        } else {
+            FREE
+        };
+    }
+    let mut released = usize::MAX;
+    for _ in 0..2 * opts.max_iterations {
+        ws.iterations += 1;
+        drift_residual(n, t, ws);
+        let nf = pack_free(p, t, ws, false);
+        let mut alpha = 1.0;
+        let mut block = usize::MAX;
+        if nf > 0 {
+            ws.ls.factor(m, nf, opts.rank_tol, t.norm);
+            ws.ls.solve(&ws.dir, &mut ws.dx, &mut ws.res);
+            for q in 0..nf {
+                let (v, d) = (ws.idx[q], ws.dx[q]);
+                let Some(step) = room(ws.x[v], d, p.lower[v], p.upper[v]) else {
+                    continue;
+                };
+                if step.max(0.0) < alpha {
+                    alpha = step.max(0.0);
+                    block = q;
+                }
+            }
+            for q in 0..nf {
+                let v = ws.idx[q];
+                ws.x[v] += alpha * ws.dx[q];
+            }
+        }
+        ws.factored_free = false;
+        if block != usize::MAX {
+            let v = ws.idx[block];
+            if v == released && alpha == 0.0 {
+                // The joint just released would leave its bound outward at once: only
+                // rounding can do that, the conditions hold to rounding.
+                ws.state[v] = if ws.dx[block] > 0.0 { AT_UPPER } else { AT_LOWER };
+                return true;
+            }
+            let up = ws.dx[block] > 0.0;
+            ws.x[v] = if up { p.upper[v] } else { p.lower[v] };
+            ws.state[v] = if up { AT_UPPER } else { AT_LOWER };
+            released = usize::MAX;
+            continue;
+        }
+        // Full step: the residual is orthogonal to the free columns. Release the held joint
+        // that helps most, if any.
+        drift_residual(n, t, ws);
+        let best = release_candidate(n, t, &ws.state, FIXED, &ws.dir, norm2(&ws.dir, m).sqrt());
+        if best == usize::MAX {
+            return true;
+        }
+        ws.state[best] = FREE;
+        released = best;
+    }
+    false
+}
+
+/// The multiplier test: of the variables held at a bound — the joints, and index `n` the
+/// scale (column `−ẋ`) when `s_state` holds it — the one whose column `a` has the largest
+/// `−side · νᵀa / ‖a‖` above `1e-9 ‖ν‖` (`nu_norm`), i.e. that helps most to reduce the
+/// residual `ν` when it moves inward; `usize::MAX` when none does.
+fn release_candidate<N: Dim, M: Dim>(
+    n: usize,
+    t: &Task<N, M>,
+    state: &OVector<i8, N>,
+    s_state: i8,
+    nu: &OVector<f64, M>,
+    nu_norm: f64,
+) -> usize
+where
+    DefaultAllocator: SnsAllocator<N, M>,
+{
+    let mut best = usize::MAX;
+    let mut best_score = 1e-9 * nu_norm;
+    for i in 0..=n {
+        let st = if i < n { state[i] } else { s_state };
+        if st != AT_LOWER && st != AT_UPPER {
+            continue;
+        }
+        let (mut g, mut cn) = (0.0, 0.0);
+        for r in 0..t.m {
+            let c = if i < n { t.jacobian[(r, i)] } else { -t.desired[r] };
+            g += nu[r] * c;
+            cn += c * c;
+        }
+        if cn == 0.0 {
+            continue;
+        }
+        let score = -(st as f64) * g / cn.sqrt();
+        if score > best_score {
+            best_score = score;
+            best = i;
+        }
+    }
+    best
+}
+
+/// How far `x` may move along `d` before it leaves `[lo, hi]`, in units of `d`; `None` for
+/// `d = 0`.
+fn room(x: f64, d: f64, lo: f64, hi: f64) -> Option<f64> {
+    if d > 0.0 {
+        Some((hi - x) / d)
+    } else if d < 0.0 {
+        Some((lo - x) / d)
+    } else {
+        None
+    }
+}
+
+/// `ws.dir = −c − J ws.x`: what the command leaves of the primary task's drift.
+fn drift_residual<N: Dim, M: Dim>(n: usize, t: &Task<N, M>, ws: &mut Workspace<N, M>)
+where
+    DefaultAllocator: SnsAllocator<N, M>,
+{
+    for r in 0..t.m {
+        let mut v = -t.drift[r];
+        for c in 0..n {
+            v -= t.jacobian[(r, c)] * ws.x[c];
+        }
+        ws.dir[r] = v;
+    }
 }
 
 /// Polishes the task residual with the free joints, moves to the minimum-norm command at the
@@ -647,11 +829,7 @@ fn min_norm<N: Dim, M: Dim>(
         for q in 0..nf {
             let v = ws.idx[q];
             let d = ws.dx[q] - ws.x[v];
-            let step = if d > 0.0 {
-                (p.upper[v] - ws.x[v]) / d
-            } else if d < 0.0 {
-                (p.lower[v] - ws.x[v]) / d
-            } else {
+            let Some(step) = room(ws.x[v], d, p.lower[v], p.upper[v]) else {
                 continue;
             };
             if step < alpha {
@@ -787,35 +965,8 @@ where
             // The free joints cannot produce the direction: multiplier test. ν = residual is a
             // dual vector with νᵀJ_free = 0; a saturated variable with νᵀJ_i of the wrong sign
             // (pushing its bound) can move inward and help. None: LP certificate, stop.
-            let res_norm = res2.sqrt();
-            let mut best = usize::MAX;
-            let mut best_score = 1e-9 * res_norm;
-            for i in 0..=n {
-                let st = if i < n {
-                    ws.state[i]
-                } else if with_s {
-                    ws.s_state
-                } else {
-                    FIXED
-                };
-                if st != AT_LOWER && st != AT_UPPER {
-                    continue;
-                }
-                let (mut g, mut cn) = (0.0, 0.0);
-                for r in 0..m {
-                    let c = if i < n { t.jacobian[(r, i)] } else { -t.desired[r] };
-                    g += ws.res[r] * c;
-                    cn += c * c;
-                }
-                if cn == 0.0 {
-                    continue;
-                }
-                let score = -(st as f64) * g / cn.sqrt();
-                if score > best_score {
-                    best_score = score;
-                    best = i;
-                }
-            }
+            let s_state = if with_s { ws.s_state } else { FIXED };
+            let best = release_candidate(n, t, &ws.state, s_state, &ws.res, res2.sqrt());
             if best == usize::MAX {
                 // Within rounding of the end (the target on the boundary of the feasible set,
                 // e.g. a bound at 0): the final polish absorbs the remainder.
@@ -842,11 +993,7 @@ where
             let d = ws.dx[q];
             let (val, lo, hi) =
                 if v < n { (ws.x[v], p.lower[v], p.upper[v]) } else { (ws.s, 0.0, 1.0) };
-            let step = if d > 0.0 {
-                (hi - val) / d
-            } else if d < 0.0 {
-                (lo - val) / d
-            } else {
+            let Some(step) = room(val, d, lo, hi) else {
                 continue;
             };
             let step = step.max(0.0);

@@ -9,8 +9,8 @@ mod common;
 use common::lp_scale;
 use nalgebra::DMatrix;
 use tandem_sns::{
-    FixedProblem, FixedWorkspace, InputError, JointBounds, LevelStatus, SolverOptions, Status,
-    acceleration_box, solve,
+    FixedProblem, FixedWorkspace, InfeasibleCommand, InputError, JointBounds, LevelStatus,
+    SolverOptions, Status, acceleration_box, solve,
 };
 
 /// Row-major matrix.
@@ -111,7 +111,8 @@ fn zero_jacobian_column() {
 }
 
 /// Boxes that exclude 0 (every joint must brake): the LP optimum is still found; a box whose
-/// drift cannot be met is `Infeasible` with the braking command.
+/// drift cannot be met is `Infeasible` with the braking command, or with the box's command
+/// nearest to meeting the drift when the options ask for it (C5).
 #[test]
 fn boxes_excluding_zero() {
     let j = mat(&[&[1.0, 1.0, 0.0], &[0.0, 1.0, 1.0]]);
@@ -131,6 +132,15 @@ fn boxes_excluding_zero() {
     let sol = solve(&SolverOptions::default(), &p, &mut ws);
     assert_eq!(sol.status(), Status::Infeasible);
     assert_eq!(sol.command(), &[0.7, 0.3, -2.5]);
+    assert_eq!(sol.level_status()[0], LevelStatus::NotApplied);
+    let nearest =
+        SolverOptions { infeasible: InfeasibleCommand::NearestToDrift, ..SolverOptions::default() };
+    let sol = solve(&nearest, &p, &mut ws);
+    assert_eq!(sol.status(), Status::Infeasible);
+    // ‖J u + c‖² = (u₁ + u₂ + 100)² + (u₂ + u₃)²: its gradient (2(u₁ + u₂ + 100),
+    // 2(2u₂ + u₁ + u₃ + 100), 2(u₂ + u₃)) is positive, positive and (u₂ + u₃ ≤ 0.8 − 2 < 0)
+    // negative over the whole box, so the minimiser is the corner (0.5, 0.2, −2).
+    assert_eq!(sol.command(), &[0.5, 0.2, -2.0]);
     assert_eq!(sol.level_status()[0], LevelStatus::NotApplied);
     assert!(lp_scale(&j, &dx, &[100.0, 0.0], &lo, &hi).is_none());
 }

@@ -10,13 +10,15 @@ mod common;
 
 use std::cell::RefCell;
 
-use common::{Gen, Lp, Rng, cases, lp, lp_tol, min_norm_qp, random_problem};
+use common::{
+    Gen, Lp, Rng, box_least_squares_residual, cases, lp, lp_tol, min_norm_qp, random_problem,
+};
 use nalgebra::DMatrix;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use tandem_sns::{
-    DynProblem, DynWorkspace, FixedProblem, FixedWorkspace, LevelStatus, SolverOptions, Status,
-    solve,
+    DynProblem, DynWorkspace, FixedProblem, FixedWorkspace, InfeasibleCommand, LevelStatus,
+    SolverOptions, Status, solve,
 };
 
 fn fixed_problem(g: &Gen, k: usize) -> FixedProblem {
@@ -53,7 +55,23 @@ struct Stats {
     /// Largest `(‖u‖ − ‖u_qp‖) / (1 + ‖u_qp‖)` and `‖u − u_qp‖ / (1 + ‖u_qp‖)`.
     worst_qp_excess: f64,
     worst_qp_dist: f64,
+    /// Infeasible primaries whose command was compared with clarabel's box least squares (C5).
+    lsq_compared: u64,
+    lsq_undecided: u64,
+    /// Largest `(‖J u + c‖ − ‖J u_qp + c‖) / (1 + ‖J u_qp + c‖)`.
+    worst_lsq_excess: f64,
     max_iterations: usize,
+}
+
+/// `‖J u + drift‖`.
+fn residual_norm(j: &DMatrix<f64>, u: &[f64], drift: &[f64]) -> f64 {
+    (0..j.nrows())
+        .map(|r| {
+            let v = drift[r] + (0..j.ncols()).map(|c| j[(r, c)] * u[c]).sum::<f64>();
+            v * v
+        })
+        .sum::<f64>()
+        .sqrt()
 }
 
 fn residual(j: &DMatrix<f64>, u: &[f64], drift: &[f64], s: f64, dx: &[f64]) -> f64 {
@@ -102,6 +120,35 @@ fn check(g: &Gen, stats: &mut Stats) -> Result<(), TestCaseError> {
                     g
                 );
                 stats.infeasible += 1;
+                // C5, braking (the default): the braking command, here the box point nearest 0.
+                for i in 0..g.n {
+                    prop_assert_eq!(u[i], 0.0f64.clamp(g.lower[i], g.upper[i]));
+                }
+                // C5, nearest: the box's command nearest to meeting the drift.
+                let nearest =
+                    SolverOptions { infeasible: InfeasibleCommand::NearestToDrift, ..opts };
+                let sol = solve(&nearest, &p, &mut ws);
+                prop_assert_eq!(sol.status(), Status::Infeasible);
+                let u = sol.command();
+                for i in 0..g.n {
+                    prop_assert!(
+                        g.lower[i] <= u[i] && u[i] <= g.upper[i],
+                        "joint {i} outside the box"
+                    );
+                }
+                match box_least_squares_residual(&t.j, &t.drift, &g.lower, &g.upper, 1e-12) {
+                    None => stats.lsq_undecided += 1,
+                    Some(r_qp) => {
+                        let r = residual_norm(&t.j, u, &t.drift);
+                        let excess = (r - r_qp) / (1.0 + r_qp);
+                        stats.worst_lsq_excess = stats.worst_lsq_excess.max(excess);
+                        stats.lsq_compared += 1;
+                        prop_assert!(
+                            excess <= 1e-7,
+                            "drift residual {r} above the box optimum {r_qp}: {u:?}, {g:?}"
+                        );
+                    }
+                }
             }
             Lp::Optimum(s_lp) => {
                 prop_assert_ne!(
@@ -229,6 +276,7 @@ fn random_problems_match_lp_and_stay_in_box() {
     assert!(stats.lp_undecided * 100 <= stats.cases, "{stats:#?}");
     assert!(stats.scaled * 10 >= stats.lp_compared, "{stats:#?}");
     assert!(stats.qp_compared * 10 >= stats.lp_compared * 8, "{stats:#?}");
+    assert!(stats.infeasible > 0 && stats.lsq_compared * 10 >= stats.infeasible * 8, "{stats:#?}");
 }
 
 /// A case drawn by a test run (seed 4376850949348948498): the scale is 0 and joint 7's column

@@ -306,18 +306,67 @@ pub fn min_norm_qp(
     let p = CscMatrix::identity(n);
     let q = vec![0.0; n];
     let cones = [ZeroConeT(me), NonnegativeConeT(2 * n)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .tol_gap_abs(tol)
-        .tol_gap_rel(tol)
-        .tol_feas(tol)
-        .max_iter(400)
-        .build()
-        .unwrap();
+    let settings = qp_settings(tol);
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved => Some(solver.solution.x.clone()),
         _ => None,
     }
+}
+
+/// Independent QP oracle (clarabel, tolerance `tol`) of C5: `min ‖J u + drift‖²` over the box;
+/// returns `‖J u + drift‖` at its solution (the optimal residual is unique even where the
+/// minimiser is not).
+pub fn box_least_squares_residual(
+    j: &DMatrix<f64>,
+    drift: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    tol: f64,
+) -> Option<f64> {
+    let (m, n) = (j.nrows(), j.ncols());
+    // ½ uᵀ(JᵀJ)u + (Jᵀ drift)ᵀ u: P's upper triangle, as clarabel reads it.
+    let jtj = j.transpose() * j;
+    let p: Vec<Vec<f64>> =
+        (0..n).map(|r| (0..n).map(|c| if c >= r { jtj[(r, c)] } else { 0.0 }).collect()).collect();
+    let q: Vec<f64> = (0..n).map(|c| (0..m).map(|r| j[(r, c)] * drift[r]).sum()).collect();
+    let mut dense = vec![vec![0.0; n]; 2 * n];
+    let mut b = vec![0.0; 2 * n];
+    for i in 0..n {
+        dense[i][i] = 1.0;
+        b[i] = upper[i];
+        dense[n + i][i] = -1.0;
+        b[n + i] = -lower[i];
+    }
+    let settings = qp_settings(tol);
+    let (p, a) = (CscMatrix::from(&p), CscMatrix::from(&dense));
+    let cones = [NonnegativeConeT(2 * n)];
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).unwrap();
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let u = &solver.solution.x;
+            let r2: f64 = (0..m)
+                .map(|r| {
+                    let v = drift[r] + (0..n).map(|c| j[(r, c)] * u[c]).sum::<f64>();
+                    v * v
+                })
+                .sum();
+            Some(r2.sqrt())
+        }
+        _ => None,
+    }
+}
+
+/// clarabel's settings for the QP oracles: quiet, gap and feasibility tolerance `tol`.
+fn qp_settings(tol: f64) -> clarabel::solver::DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(tol)
+        .tol_gap_rel(tol)
+        .tol_feas(tol)
+        .max_iter(400)
+        .build()
+        .unwrap()
 }
