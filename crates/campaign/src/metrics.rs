@@ -187,9 +187,9 @@ pub struct EpisodeRow {
     /// (`summary.json`; docs/controller.md, "The guard at the port").
     pub guard_interventions: u64,
     /// Cycles in which the solver could not serve the first task (`solver_fallback`,
-    /// docs/equations.md C5: the arm brakes with a body within ρ, else takes the command
-    /// nearest to the task's drift) or failed: many short runs are chatter (docs/sns.md, "The
-    /// box of the step").
+    /// docs/equations.md C5: the arm brakes to rest with a body within ρ, else takes the
+    /// command nearest to the task's drift) or failed: many short runs are chatter (docs/sns.md,
+    /// "The box of the step").
     pub solver_fallbacks: u64,
     /// Contacts and clearances.
     #[serde(flatten)]

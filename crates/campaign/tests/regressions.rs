@@ -136,9 +136,10 @@ fn default_2026_e000559() {
 /// the arm as the one camera saw it, and its last visible part, beside the arm, was erased
 /// with it. The self-removal's occlusion memory (docs/depth.md) keeps it for 0.5 s after it is
 /// hidden, which delays the contact (6.3 s instead of 5.7 s) and shortens it (138 cycles instead
-/// of 414); the box stays hidden longer (docs/validation.md, Findings).
+/// of 414); the box stays hidden longer (docs/validation.md, Findings). Since C5's braking
+/// latch (2026-12-25) none: the arm's path no longer takes the upper arm into it (a changed
+/// path, not a remedy for what the camera cannot see).
 #[test]
-#[ignore = "known limit: a box hidden behind the arm from the only camera for longer than the occlusion memory (docs/validation.md, Findings)"]
 fn default_2026_e000509() {
     check("default-2026-e000509");
 }

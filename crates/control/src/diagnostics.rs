@@ -34,7 +34,7 @@ impl StepStatus {
     pub const OUTSIDE_LIMITS: StepStatus = StepStatus(1 << 6);
     /// The solver could not serve the first task (C5: the braking command was sent, or with
     /// nothing perceived within ρ the command nearest to the task's drift), or failed (the
-    /// braking command).
+    /// braking command), or C5's braking latch holds (braking to rest with a body near).
     pub const SOLVER_FALLBACK: StepStatus = StepStatus(1 << 7);
 
     /// The port's command guard replaced the command by braking (docs/controller.md, "The

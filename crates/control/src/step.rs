@@ -150,6 +150,9 @@ pub struct Controller {
     speed: f64,
     /// The previous command `(q, q̇)`: what a braking step integrates from.
     last_command: Option<([f64; MAX_DOF], [f64; MAX_DOF])>,
+    /// C5: the first task was infeasible with a body near, and the arm brakes until it is at
+    /// rest or nothing is near.
+    braking_latch: bool,
     diagnostics: Diagnostics,
     output: StepOutput,
 }
@@ -162,6 +165,9 @@ fn ee_point_index(model: &RobotModel, params: &ControllerParams) -> usize {
 
 /// A position limit the box shaping can take for a joint without one (continuous joints).
 const UNLIMITED_POSITION: f64 = 1e6;
+
+/// Joint speed below which C5's braking latch counts the arm at rest \[rad/s\] (or m/s).
+const AT_REST: f64 = 1e-3;
 
 /// How far inside the arm's reach a follow or circle target is kept \[m\] (docs/controller.md,
 /// "Singularities"): off the stretched, singular pose.
@@ -231,6 +237,7 @@ impl Controller {
             circle_start: 0.0,
             speed: 0.0,
             last_command: None,
+            braking_latch: false,
             diagnostics: Diagnostics::default(),
             output: StepOutput { n, ..StepOutput::default() },
             model,
@@ -460,7 +467,8 @@ impl Controller {
                 .is_ok()
             && self.problem.push_joint_task(&z[..n]).is_ok();
         // C5: with nothing perceived within ρ of the arm, an infeasible drift gets the command
-        // nearest to meeting it; with a body near, or no fresh depth, the arm brakes.
+        // nearest to meeting it; with a body near, or no fresh depth, the arm brakes, and goes
+        // on braking until it is at rest or nothing is near.
         let clear = depth_ok && self.distances.iter().all(|d| d.h == 0);
         let infeasible =
             if clear { InfeasibleCommand::NearestToDrift } else { InfeasibleCommand::Brake };
@@ -479,6 +487,15 @@ impl Controller {
         if matches!(sns_status, Status::Infeasible | Status::BadInput | Status::Degenerate) {
             status |= StepStatus::SOLVER_FALLBACK;
         }
+        let moving = qd[..n].iter().any(|v| v.abs() > AT_REST);
+        let latched = self.braking_latch && !clear && moving;
+        if latched {
+            for (a, b) in qdd[..n].iter_mut().zip(&self.boxes[..n]) {
+                *a = b.brake;
+            }
+            status |= StepStatus::SOLVER_FALLBACK;
+        }
+        self.braking_latch = latched || (sns_status == Status::Infeasible && !clear);
         let scales = solution.scales();
         let (s1, s2) =
             (scales.first().copied().unwrap_or(0.0), scales.get(1).copied().unwrap_or(0.0));

@@ -439,6 +439,49 @@ fn bad_parameters_are_refused_with_the_key() {
     assert_eq!(e.key(), "contact_margin");
 }
 
+/// The state of the test below, with a body perceived 0.2 m from the arm's first control
+/// point (the iiwa's upper arm): when the task is infeasible C5 brakes, and goes on braking
+/// until the arm is at rest, instead of braking one cycle between cycles that drive the arm
+/// again — the chatter of the campaign's `e000043` near a person. Without the latch the first
+/// braking run here ends after one cycle with the arm still moving; with it, over 5 s, two
+/// runs, each to rest.
+#[test]
+fn with_a_body_near_an_infeasible_task_brakes_the_arm_to_rest() {
+    let model = RobotModel::builtin("iiwa14").unwrap();
+    let q0 = [1.0006938, -0.1255808, -0.8584036, 2.0943949, -1.4808587, -2.094391, 0.0050615];
+    let mut kin = tandem_model::KinematicsData::new(&model);
+    tandem_model::forward_kinematics(&model, &mut kin, &q0, &[0.0; 7]).unwrap();
+    let near = kin.control_points()[0].p_world + Vector3::new(0.2, 0.0, 0.0);
+    let camera = workspace_camera();
+    let frame = frame_of(&camera, &[tandem_depth::Capsule::sphere(near, 0.03)]);
+    let frames = [&frame];
+    let mut lp = Loop::new(model, ControllerParams::default(), depth_perception(&camera), &q0);
+    lp.qd = vec![0.0261799, 0.0261799, -0.0199959, 0.0014649, 0.0062681, -0.0065465, 0.0];
+    let eye = Vector3::new(0.4998518, 0.7115124, 0.8538605);
+    let sight = Vector3::new(0.045091004, -0.98568809, -0.16243702);
+    // A braking run: from a fallback cycle until every joint is below 1e-3 rad/s. Broken:
+    // a cycle inside one that is not a fallback (the solver drove the arm again).
+    let (mut runs, mut braking, mut broken, mut fastest) = (0, false, 0, 0.0f64);
+    for _ in 0..1000 {
+        let h = head(lp.t, eye, looking_along(&sight));
+        let speed = lp.qd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        lp.cycle(Some(&h), Some(DepthInput { frames: &frames, stamp: lp.t }));
+        let d = lp.ctl.diagnostics();
+        assert!(d.d_min.iter().any(|m| *m < 0.3), "the body is not perceived within ρ");
+        let now = d.status.contains(StepStatus::SOLVER_FALLBACK);
+        if now && !braking {
+            runs += 1;
+            fastest = fastest.max(speed);
+        }
+        broken += usize::from(braking && !now);
+        braking = (braking || now) && lp.qd.iter().any(|v| v.abs() > 1e-3);
+    }
+    eprintln!("runs {runs} broken {broken} fastest start {fastest}");
+    assert_eq!(broken, 0, "{broken} braking runs ended before the arm was at rest");
+    assert!(runs >= 1, "the task never became infeasible");
+    assert_eq!(lp.violations, [0, 0, 0]);
+}
+
 /// A target that pulls two joints further into their position limits (the iiwa's joints 4 and
 /// 6 at +120° and −120°: the state of the campaign episode `default-2026-e000323` at 1.59 s,
 /// to 7 digits): the arm must leave the limits and close on its target, not chatter on them.
