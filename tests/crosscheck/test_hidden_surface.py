@@ -81,24 +81,23 @@ def test_the_self_removals_rule():
     assert facing.all() and not seen.any()
 
 
-def replay(tmp_path_factory, episode, duration):
-    """Runs the first `duration` seconds of a regression file of the 1000-episode run: the
-    scenario's path and the output directory."""
-    out = tmp_path_factory.mktemp(episode)
-    scenario = ROOT / f"crates/campaign/tests/regressions/default-2026-{episode}.toml"
-    subprocess.run(
-        [BIN, "run", str(scenario), "--duration", str(duration), "--out", str(out), "--no-plots", "--no-mcap", "--quiet"],
-        check=True,
-        capture_output=True,
-    )
-    return scenario, out
+def recorded(episode, duration):
+    """A regression file of the 1000-episode run and the joint positions and ground truth
+    (`t`, `q_*`, `gt_*` of `timeseries.csv`) of its first `duration` seconds, recorded by
+    `tandem run` on the code before C5's braking latch (2026-12-25): the path the findings of
+    docs/validation.md describe. The latch changed both paths (`e000509` no longer strikes its
+    box), and the script is checked here on the recorded ones, not on the controller of the
+    day."""
+    name = f"default-2026-{episode}"
+    scenario = ROOT / f"crates/campaign/tests/regressions/{name}.toml"
+    return scenario, ROOT / f"tests/crosscheck/data/{name}-{duration}s.csv"
 
 
 @pytest.fixture(scope="module")
-def replay_e000509(tmp_path_factory):
+def replay_e000509():
     # the regression file of a box struck by the LWR4's upper arm at 6.28 s (docs/validation.md)
-    scenario, out = replay(tmp_path_factory, "e000509", 6.4)
-    return HS["Replay"](scenario, out / "timeseries.csv", "box1")
+    scenario, timeseries = recorded("e000509", 6.4)
+    return HS["Replay"](scenario, timeseries, "box1")
 
 
 def test_the_replays_geometry_is_tandems_ground_truth(replay_e000509):
@@ -252,17 +251,18 @@ def test_another_part_of_the_body_in_front_hides():
 
 @pytest.fixture(scope="module")
 def body_run_e000559(tmp_path_factory):
-    # the regression file whose LWR4 begins a contact with the person at 6.515 s (link 2)
-    scenario, out = replay(tmp_path_factory, "e000559", 6.6)
+    # the regression file whose LWR4 began a contact with the person at 6.515 s (link 2); the
+    # person's solids from the scenario by Tandem's own code (`examples/body_solids`)
+    scenario, timeseries = recorded("e000559", 6.6)
+    out = tmp_path_factory.mktemp("e000559")
     examples = pathlib.Path(BIN).parent / "examples" / "body_solids"
     subprocess.run([str(examples), str(scenario), str(out / "body.csv")], check=True, capture_output=True)
-    return scenario, out
+    return scenario, timeseries, out / "body.csv"
 
 
 @pytest.fixture(scope="module")
 def body_replay_e000559(body_run_e000559):
-    scenario, out = body_run_e000559
-    return HS["BodyReplay"](scenario, out / "timeseries.csv", out / "body.csv")
+    return HS["BodyReplay"](*body_run_e000559)
 
 
 def test_the_bodys_geometry_is_tandems_ground_truth(body_replay_e000559):
@@ -311,13 +311,13 @@ def test_person_onsets_examines_each_onset_the_robot_began(body_run_e000559, bod
     # scripts/person-onsets over a campaign directory of one episode whose replay and body file
     # are already there (so no binary runs): of its events only the robot-caused onset with the
     # person is examined, as hidden-surface's person mode finds it
-    scenario, run = body_run_e000559
+    scenario, timeseries, body = body_run_e000559
     campaign, out = tmp_path / "campaign", tmp_path / "out"
     (campaign / "episodes").mkdir(parents=True)
     (campaign / "episodes" / "e000559.toml").write_text(scenario.read_text())
     (out / "runs" / "e000559").mkdir(parents=True)
-    for name in ("timeseries.csv", "body.csv"):
-        (out / "runs" / "e000559" / name).write_bytes((run / name).read_bytes())
+    for name, source in (("timeseries.csv", timeseries), ("body.csv", body)):
+        (out / "runs" / "e000559" / name).write_bytes(source.read_bytes())
     head = "episode,index,t,body,clearance_m,contact,onset,cause,robot_approach_mps,perceived_m,link,point,point_gap_m,point_perceived_m"
     events = [
         '"e000559",559,6.51,"human",0.0004,false,false,"robot",0.0007,0.003,"lwr4_link_2","upper_arm_1",0.05,0.049',
@@ -341,8 +341,8 @@ def test_person_onsets_examines_each_onset_the_robot_began(body_run_e000559, bod
 
 def test_a_body_file_that_does_not_fit_the_run_is_refused(body_run_e000559, tmp_path):
     # cut short (the run's later cycles have no body), a part missing from a cycle, a NaN
-    scenario, run = body_run_e000559
-    lines = (run / "body.csv").read_text().splitlines()
+    scenario, timeseries, body = body_run_e000559
+    lines = body.read_text().splitlines()
     short = lines[: 1 + 13 * 100]
     missing = lines[:5] + lines[6:]
     nan = lines[:20] + [",".join(lines[20].split(",")[:2] + ["nan"] + lines[20].split(",")[3:])] + lines[21:]
@@ -350,4 +350,4 @@ def test_a_body_file_that_does_not_fit_the_run_is_refused(body_run_e000559, tmp_
         path = tmp_path / f"{name}.csv"
         path.write_text("\n".join(body) + "\n")
         with pytest.raises(ValueError):
-            HS["BodyReplay"](scenario, run / "timeseries.csv", path)
+            HS["BodyReplay"](scenario, timeseries, path)
