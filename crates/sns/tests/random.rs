@@ -60,6 +60,9 @@ struct Stats {
     lsq_undecided: u64,
     /// Largest `(‖J u + c‖ − ‖J u_qp + c‖) / (1 + ‖J u_qp + c‖)`.
     worst_lsq_excess: f64,
+    /// Most iterations of a solve with the nearest command (the primary level's and the
+    /// search's; the search's cap is twice `max_iterations`).
+    max_nearest_iterations: usize,
     max_iterations: usize,
 }
 
@@ -129,6 +132,7 @@ fn check(g: &Gen, stats: &mut Stats) -> Result<(), TestCaseError> {
                     SolverOptions { infeasible: InfeasibleCommand::NearestToDrift, ..opts };
                 let sol = solve(&nearest, &p, &mut ws);
                 prop_assert_eq!(sol.status(), Status::Infeasible);
+                stats.max_nearest_iterations = stats.max_nearest_iterations.max(sol.iterations());
                 let u = sol.command();
                 for i in 0..g.n {
                     prop_assert!(
