@@ -191,21 +191,38 @@ impl DepthImage {
     }
 
     fn update_tiles(&mut self) {
-        let tiles_x = self.stride / ROW_ALIGN;
-        let rows = self.data.chunks(self.stride * TILE_ROWS);
-        for (tile_row, mins) in rows.zip(self.tile_min.chunks_exact_mut(tiles_x)) {
-            for (t, m) in mins.iter_mut().enumerate() {
-                // Lane-wise over the tile's rows, then across lanes (`<` rather than `f32::min`:
-                // no NaN is stored, and this vectorises).
-                let mut lanes = [NO_READING; ROW_ALIGN];
-                for row in tile_row.chunks_exact(self.stride) {
-                    for (l, &d) in lanes.iter_mut().zip(&row[t * ROW_ALIGN..][..ROW_ALIGN]) {
-                        *l = if d < *l { d } else { *l };
-                    }
-                }
-                *m = lanes.iter().fold(NO_READING, |a, &b| if b < a { b } else { a });
-            }
+        for tile_row in 0..self.tile_min.len() / (self.stride / ROW_ALIGN) {
+            self.update_tile_row(tile_row);
         }
+    }
+
+    /// The tile bounds of one row of tiles (image rows `TILE_ROWS · tile_row ..`).
+    fn update_tile_row(&mut self, tile_row: usize) {
+        let tiles_x = self.stride / ROW_ALIGN;
+        let rows = &self.data[tile_row * TILE_ROWS * self.stride..];
+        let rows = &rows[..rows.len().min(TILE_ROWS * self.stride)];
+        let mins = &mut self.tile_min[tile_row * tiles_x..][..tiles_x];
+        for (t, m) in mins.iter_mut().enumerate() {
+            // Lane-wise over the tile's rows, then across lanes (`<` rather than `f32::min`:
+            // no NaN is stored, and this vectorises).
+            let mut lanes = [NO_READING; ROW_ALIGN];
+            for row in rows.chunks_exact(self.stride) {
+                for (l, &d) in lanes.iter_mut().zip(&row[t * ROW_ALIGN..][..ROW_ALIGN]) {
+                    *l = if d < *l { d } else { *l };
+                }
+            }
+            *m = lanes.iter().fold(NO_READING, |a, &b| if b < a { b } else { a });
+        }
+    }
+
+    /// Lets `f` change the pixels as [`DepthImage::modify`] does, but sets every tile bound to
+    /// 0 (a bound that holds for any image, so no tile is ever skipped) instead of computing
+    /// them: for an image that is rendered every frame and never scanned (the self-removal's
+    /// virtual depth).
+    pub(crate) fn modify_unbounded<R>(&mut self, f: impl FnOnce(&mut [f32]) -> R) -> R {
+        let r = f(&mut self.data);
+        self.tile_min.fill(0.0);
+        r
     }
 
     fn check_size(&self, width: u32, height: u32) -> Result<(), DepthError> {
@@ -234,12 +251,19 @@ impl DepthImage {
             });
         }
         let (lo, hi) = range_f32(range);
-        for (dst, src) in self.data.chunks_exact_mut(self.stride).zip(metres.chunks_exact(w)) {
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d = keep(s, lo, hi);
+        // A row of tiles at a time, its bounds while its pixels are still in cache.
+        let band = self.stride * TILE_ROWS;
+        for tile_row in 0..self.data.len().div_ceil(band) {
+            let end = (tile_row * band + band).min(self.data.len());
+            let dst = &mut self.data[tile_row * band..end];
+            let src = &metres[tile_row * TILE_ROWS * w..];
+            for (dst, src) in dst.chunks_exact_mut(self.stride).zip(src.chunks_exact(w)) {
+                for (d, &s) in dst.iter_mut().zip(src) {
+                    *d = keep(s, lo, hi);
+                }
             }
+            self.update_tile_row(tile_row);
         }
-        self.update_tiles();
         Ok(())
     }
 

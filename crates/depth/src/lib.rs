@@ -35,7 +35,7 @@ pub use kernel::Kernel;
 pub use process::{
     FrameProcessor, ProcessStats, ProcessingParams, SelfRemovalParams, SpeckleParams,
 };
-pub use render::{Capsule, render_capsules};
+pub use render::{Capsule, render_capsules, render_capsules_rows};
 
 /// One-shot evaluation of one recorded frame, for tools (`tandem distances`): processes
 /// `image` in place (self-removal of `robot` — world-frame capsules, empty for none — then the

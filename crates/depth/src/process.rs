@@ -225,10 +225,10 @@ impl FrameProcessor {
         let (previous, speckle) = (self.previous.as_slice(), self.previous_speckle.as_ref());
         let (memory, seen) = (&mut self.memory, &mut self.seen);
         let removed_at = &mut self.removed;
-        self.virtual_depth.modify(|virt| {
+        self.virtual_depth.modify_unbounded(|virt| {
             virt.fill(NO_READING);
             let (mut removed, mut restored) = (0, 0);
-            for_each_hit(camera, robot, p.padding_m, |idx, z_in, z_out| {
+            for_each_hit(camera, robot, p.padding_m, dims.2, |idx, z_in, z_out| {
                 virt[idx] = virt[idx].min(z_in);
                 let d = real[idx];
                 let m = margin + noise * z_in * z_in;

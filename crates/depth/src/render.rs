@@ -62,9 +62,6 @@ struct RayCaster {
 /// Side of the pixel blocks culled at once by [`for_each_hit`].
 const BLOCK: usize = 8;
 
-/// Pixels of a row cast at once by [`RayCaster::intervals`].
-const LANES: usize = 4;
-
 impl RayCaster {
     /// Distance from the line through the optical centre along `k` to the capsule's axis
     /// segment. Every ray of a pixel block whose direction differs from `k` by at most
@@ -97,7 +94,7 @@ impl RayCaster {
         }
     }
 
-    /// For the rays `t·k`, `k = (kx[l], ky, 1)` of `LANES` pixels of one row: the depths
+    /// For the rays `t·k`, `k = (kx[l], ky, 1)` of `L` pixels of one row: the depths
     /// (camera z) at which each enters and leaves the capsule, and whether it meets it at all.
     /// With `k_z = 1` the ray parameter is the depth, so no normalisation is needed. The capsule
     /// is convex, so a ray meets it in one interval: the earliest entry and the latest exit
@@ -105,10 +102,10 @@ impl RayCaster {
     /// it lies between the end planes). A camera inside the capsule sees it from depth 0.
     /// Branch-free over fixed lanes, so the compiler vectorises it.
     #[inline(always)]
-    fn intervals(&self, kx: &[f64; LANES], ky: f64) -> ([f64; LANES], [f64; LANES], [bool; LANES]) {
-        let (mut t_in, mut t_out, mut hit) = ([0.0; LANES], [0.0; LANES], [false; LANES]);
+    fn intervals<const L: usize>(&self, kx: &[f64; L], ky: f64) -> ([f64; L], [f64; L], [bool; L]) {
+        let (mut t_in, mut t_out, mut hit) = ([0.0; L], [0.0; L], [false; L]);
         let (ba, oa) = (&self.ba, &self.oa);
-        for l in 0..LANES {
+        for l in 0..L {
             let (x, y) = (kx[l], ky);
             let kk = x * x + y * y + 1.0;
             // Cylinder: qa t² + 2 qb t + qc = 0.
@@ -157,12 +154,41 @@ pub fn render_capsules(
     out: &mut DepthImage,
 ) -> Result<(), DepthError> {
     check_size(camera, out)?;
-    out.modify(|data| {
-        for_each_hit(camera, capsules, padding, |idx, z_in, _| {
-            if z_in < data[idx] {
-                data[idx] = z_in;
-            }
-        })
+    let stride = out.stride();
+    out.modify(|data| render_into(camera, capsules, padding, data, stride))
+}
+
+/// [`render_capsules`] into a plain row-major buffer of the camera's `width × height` depths
+/// (no row padding, no tile bounds: a simulator's frame before its sensor model).
+pub fn render_capsules_rows(
+    camera: &Camera,
+    capsules: &[Capsule],
+    padding: f64,
+    depth: &mut [f32],
+) -> Result<(), DepthError> {
+    let intr = camera.intrinsics();
+    let n = intr.width as usize * intr.height as usize;
+    if depth.len() != n {
+        return Err(DepthError::LengthMismatch {
+            what: "depth buffer vs image size",
+            expected: n,
+            got: depth.len(),
+        });
+    }
+    render_into(camera, capsules, padding, depth, intr.width as usize)
+}
+
+fn render_into(
+    camera: &Camera,
+    capsules: &[Capsule],
+    padding: f64,
+    data: &mut [f32],
+    stride: usize,
+) -> Result<(), DepthError> {
+    for_each_hit(camera, capsules, padding, stride, |idx, z_in, _| {
+        if z_in < data[idx] {
+            data[idx] = z_in;
+        }
     })
 }
 
@@ -180,13 +206,14 @@ pub(crate) fn check_size(camera: &Camera, img: &DepthImage) -> Result<(), DepthE
     }
 }
 
-/// Calls `hit(index, z_in, z_out)` for every pixel (buffer index with the image stride) whose
+/// Calls `hit(index, z_in, z_out)` for every pixel (buffer index `v · stride + u`) whose
 /// centre ray meets a capsule inflated by `padding`, once per capsule, with the depths where
 /// the ray enters and leaves it. Validates the capsules and the padding first.
 pub(crate) fn for_each_hit(
     camera: &Camera,
     capsules: &[Capsule],
     padding: f64,
+    stride: usize,
     hit: impl FnMut(usize, f32, f32),
 ) -> Result<(), DepthError> {
     if !(padding.is_finite() && padding >= 0.0) {
@@ -200,31 +227,58 @@ pub(crate) fn for_each_hit(
         c.validate()?;
     }
     #[cfg(target_arch = "x86_64")]
-    if crate::Kernel::Avx2.is_supported() {
-        // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        unsafe { cast_avx2(camera, capsules, padding, hit) };
+    if crate::Kernel::Avx512.is_supported() {
+        // SAFETY: the CPU has AVX-512F (checked just above).
+        unsafe { cast_avx512(camera, capsules, padding, stride, hit) };
         return Ok(());
     }
-    cast(camera, capsules, padding, hit);
+    #[cfg(target_arch = "x86_64")]
+    if crate::Kernel::Avx2.is_supported() {
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
+        unsafe { cast_avx2(camera, capsules, padding, stride, hit) };
+        return Ok(());
+    }
+    cast::<4>(camera, capsules, padding, stride, hit);
     Ok(())
 }
 
+/// [`cast`] four pixels at a time, compiled for AVX2 (the same bits as the portable build:
+/// the same IEEE operations per pixel, none fused).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn cast_avx2(
     camera: &Camera,
     capsules: &[Capsule],
     padding: f64,
+    stride: usize,
     hit: impl FnMut(usize, f32, f32),
 ) {
-    cast(camera, capsules, padding, hit)
+    cast::<4>(camera, capsules, padding, stride, hit)
 }
 
-/// The loop of [`for_each_hit`] over validated capsules.
+/// [`cast`] eight pixels (a block's row) at a time, compiled for AVX-512F (the same bits).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn cast_avx512(
+    camera: &Camera,
+    capsules: &[Capsule],
+    padding: f64,
+    stride: usize,
+    hit: impl FnMut(usize, f32, f32),
+) {
+    cast::<8>(camera, capsules, padding, stride, hit)
+}
+
+/// The loop of [`for_each_hit`] over validated capsules, `L` pixels of a row at a time.
 #[inline(always)]
-fn cast(camera: &Camera, capsules: &[Capsule], padding: f64, mut hit: impl FnMut(usize, f32, f32)) {
+fn cast<const L: usize>(
+    camera: &Camera,
+    capsules: &[Capsule],
+    padding: f64,
+    stride: usize,
+    mut hit: impl FnMut(usize, f32, f32),
+) {
     let intr = *camera.intrinsics();
-    let stride = (intr.width as usize).div_ceil(crate::ROW_ALIGN) * crate::ROW_ALIGN;
     let (inv_fx, inv_fy) = (1.0 / intr.fx, 1.0 / intr.fy);
     let kx = |u: f64| (u - intr.cx) * inv_fx;
     let ky = |v: f64| (v - intr.cy) * inv_fy;
@@ -250,10 +304,10 @@ fn cast(camera: &Camera, capsules: &[Capsule], padding: f64, mut hit: impl FnMut
                     continue;
                 }
                 for v in bv..=bv1 {
-                    for u in (bu..=bu1).step_by(LANES) {
-                        let xs: [f64; LANES] = std::array::from_fn(|l| kx((u + l) as f64));
+                    for u in (bu..=bu1).step_by(L) {
+                        let xs: [f64; L] = std::array::from_fn(|l| kx((u + l) as f64));
                         let (z_in, z_out, hits) = caster.intervals(&xs, ky(v as f64));
-                        for l in 0..LANES.min(bu1 + 1 - u) {
+                        for l in 0..L.min(bu1 + 1 - u) {
                             if hits[l] {
                                 hit(v * stride + u + l, z_in[l] as f32, z_out[l] as f32);
                             }
@@ -320,13 +374,10 @@ pub(crate) fn clip_box(
 mod tests {
     use super::*;
 
-    /// The AVX2 build of the caster gives the same bits as the portable one.
+    /// The AVX2 and AVX-512 builds of the caster give the same bits as the portable one.
     #[test]
     #[cfg(target_arch = "x86_64")]
-    fn avx2_caster_equals_portable() {
-        if !crate::Kernel::Avx2.is_supported() {
-            return;
-        }
+    fn simd_casters_equal_portable() {
         let cam = Camera::kinect_v1();
         let caps = [
             Capsule {
@@ -341,19 +392,27 @@ mod tests {
                 radius: 0.05,
             },
         ];
-        let collect = |avx2: bool| {
+        let collect = |variant: crate::Kernel| {
             let mut hits = Vec::new();
             let f = |i: usize, a: f32, b: f32| hits.push((i, a.to_bits(), b.to_bits()));
-            if avx2 {
-                // SAFETY: AVX2 and FMA checked above.
-                unsafe { cast_avx2(&cam, &caps, 0.02, f) }
-            } else {
-                cast(&cam, &caps, 0.02, f)
+            match variant {
+                // SAFETY: the callers below checked AVX2 and FMA.
+                crate::Kernel::Avx2 => unsafe { cast_avx2(&cam, &caps, 0.02, 640, f) },
+                // SAFETY: the callers below checked AVX-512F.
+                crate::Kernel::Avx512 => unsafe { cast_avx512(&cam, &caps, 0.02, 640, f) },
+                _ => cast::<4>(&cam, &caps, 0.02, 640, f),
             }
             hits
         };
-        let portable = collect(false);
+        let portable = collect(crate::Kernel::Portable8);
         assert!(portable.len() > 10_000);
-        assert_eq!(portable, collect(true));
+        let mut checked = 0;
+        for variant in [crate::Kernel::Avx2, crate::Kernel::Avx512] {
+            if variant.is_supported() {
+                assert_eq!(portable, collect(variant), "{variant:?}");
+                checked += 1;
+            }
+        }
+        eprintln!("{checked} SIMD build(s) checked against the portable caster");
     }
 }

@@ -6,7 +6,10 @@ mod common;
 
 use common::Rng;
 use nalgebra::{Rotation3, Vector3};
-use tandem_depth::{Camera, Capsule, DepthImage, DepthRange, Intrinsics, render_capsules};
+use tandem_depth::{
+    Camera, Capsule, DepthError, DepthImage, DepthRange, Intrinsics, render_capsules,
+    render_capsules_rows,
+};
 
 #[test]
 fn rendered_depth_is_the_first_surface_point() {
@@ -73,4 +76,52 @@ fn rendered_depth_is_the_first_surface_point() {
         }
     }
     assert!(hits > 1000 && misses > 1000, "hits {hits} misses {misses}");
+}
+
+/// Rendering into a plain row-major buffer over a background (a simulator's static scene) gives
+/// at every pixel the smaller of the background and the image's render, bit for bit, on a width
+/// that is not a multiple of the image's row alignment (45: stride 48).
+#[test]
+fn rows_render_is_the_image_render_without_padding() {
+    let mut rng = Rng::new(5);
+    let intr = Intrinsics { width: 45, height: 31, fx: 40.0, fy: 44.0, cx: 22.0, cy: 15.5 };
+    let cam = Camera::new(
+        intr,
+        DepthRange { min_m: 0.1, max_m: 10.0 },
+        Rotation3::identity().into_inner(),
+        Vector3::zeros(),
+    )
+    .unwrap();
+    let caps: Vec<Capsule> = (0..6)
+        .map(|_| {
+            let c =
+                Vector3::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.4), rng.uniform(0.8, 2.0));
+            let h = Vector3::new(
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+            );
+            Capsule { a: c - h, b: c + h, radius: rng.uniform(0.03, 0.15) }
+        })
+        .collect();
+    let mut img = DepthImage::for_camera(&cam);
+    render_capsules(&cam, &caps, 0.01, &mut img).unwrap();
+    let (w, h) = (intr.width as usize, intr.height as usize);
+    let background: Vec<f32> = (0..w * h)
+        .map(|i| if i % 7 == 0 { f32::INFINITY } else { rng.uniform(0.9, 2.5) as f32 })
+        .collect();
+    let mut rows = background.clone();
+    render_capsules_rows(&cam, &caps, 0.01, &mut rows).unwrap();
+    let mut drawn = 0;
+    for v in 0..h {
+        for u in 0..w {
+            let z = img.get(u as u32, v as u32).unwrap_or(f32::INFINITY);
+            let expected = if z < background[v * w + u] { z } else { background[v * w + u] };
+            assert_eq!(rows[v * w + u].to_bits(), expected.to_bits(), "pixel ({u}, {v})");
+            drawn += (z < background[v * w + u]) as usize;
+        }
+    }
+    assert!(drawn > 100, "{drawn} pixels drawn over the background");
+    let err = render_capsules_rows(&cam, &caps, 0.01, &mut rows[1..]).unwrap_err();
+    assert!(matches!(err, DepthError::LengthMismatch { expected: 1395, got: 1394, .. }), "{err:?}");
 }

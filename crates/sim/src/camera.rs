@@ -4,7 +4,7 @@
 //! disparity quantisation, and the valid range (everything else is "no reading").
 
 use nalgebra::{Matrix3, Vector3};
-use tandem_depth::{Camera, Capsule, DepthError, DepthImage, Intrinsics, render_capsules};
+use tandem_depth::{Camera, Capsule, DepthError, DepthImage, Intrinsics, render_capsules_rows};
 
 use crate::geometry::{Solid, ray_box};
 use crate::rng::Rng;
@@ -28,7 +28,6 @@ pub struct SimCamera {
     camera: Camera,
     sensor: SensorModel,
     capsules: Vec<Capsule>,
-    capsule_image: DepthImage,
     /// Depth of the static solids alone (rendered once: the camera does not move).
     static_truth: Vec<f32>,
     truth: Vec<f32>,
@@ -88,7 +87,6 @@ impl SimCamera {
         let Intrinsics { width, height, .. } = *camera.intrinsics();
         let n = (width * height) as usize;
         let mut sim = SimCamera {
-            capsule_image: DepthImage::for_camera(&camera),
             camera,
             sensor,
             capsules: Vec::with_capacity(64),
@@ -167,7 +165,6 @@ impl SimCamera {
     /// `truth` = the static depth with `solids` drawn over it (nearest surface per pixel).
     fn draw(&mut self, solids: &[Solid]) -> Result<(), DepthError> {
         let intr = *self.camera.intrinsics();
-        let (w, h) = (intr.width as usize, intr.height as usize);
         // Capsules through tandem-depth's ray caster.
         self.capsules.clear();
         let planes = frustum_planes(&intr);
@@ -181,18 +178,8 @@ impl SimCamera {
                 }
             }
         }
-        self.capsule_image.fill_no_reading();
-        render_capsules(&self.camera, &self.capsules, 0.0, &mut self.capsule_image)?;
-        let stride = self.capsule_image.stride();
-        let src = self.capsule_image.as_slice();
-        for v in 0..h {
-            let (dst, src) =
-                (&mut self.truth[v * w..(v + 1) * w], &src[v * stride..v * stride + w]);
-            for ((d, s), st) in dst.iter_mut().zip(src).zip(&self.static_truth[v * w..(v + 1) * w])
-            {
-                *d = s.min(*st);
-            }
-        }
+        self.truth.copy_from_slice(&self.static_truth);
+        render_capsules_rows(&self.camera, &self.capsules, 0.0, &mut self.truth)?;
         // Boxes: slabs in the box frame, inside the box's projected pixel rectangle.
         for s in solids {
             if let Solid::Cuboid { center, rotation, half } = s {
@@ -267,19 +254,20 @@ impl SimCamera {
             return;
         }
         let w = intr.width as usize;
-        let cols = &mut self.scratch[..w];
-        for (row, truth) in self.noisy.chunks_exact_mut(w).zip(self.truth.chunks_exact(w)) {
-            with_simd(|| projector_columns(truth, fb, cols));
-            let mut min_col = f32::INFINITY;
-            for u in (0..w).rev() {
-                let z = truth[u];
-                // No reading (+∞): column u, never below a finite one to its right … but it
-                // must not shadow or be shadowed, so it is skipped.
-                row[u] = if z == f32::INFINITY || cols[u] < min_col { z } else { f32::INFINITY };
-                if z != f32::INFINITY && cols[u] < min_col {
-                    min_col = cols[u];
-                }
-            }
+        let cols = &mut self.scratch[..];
+        with_simd(|| projector_columns(&self.truth, w, fb, cols));
+        let block = w * SHADOW_ROWS;
+        let mut noisy = self.noisy.chunks_exact_mut(block);
+        let mut truth = self.truth.chunks_exact(block);
+        let mut cols = self.scratch.chunks_exact(block);
+        for ((n, t), c) in (&mut noisy).zip(&mut truth).zip(&mut cols) {
+            shadow_rows::<SHADOW_ROWS>(t, c, n, w);
+        }
+        let rows = noisy.into_remainder().chunks_exact_mut(w);
+        for ((n, t), c) in
+            rows.zip(truth.remainder().chunks_exact(w)).zip(cols.remainder().chunks_exact(w))
+        {
+            shadow_rows::<1>(t, c, n, w);
         }
     }
 
@@ -314,11 +302,34 @@ struct Defects {
     step: f32,
 }
 
-/// `cols[u] = u − f b / z` of each pixel of `row`.
+/// Rows of the shadow scan run side by side: each row's scan is a chain of minima, and
+/// independent chains keep the CPU busy (each row's result is that of its own scan).
+const SHADOW_ROWS: usize = 4;
+
+/// `cols[i] = u − f b / z` of each pixel `i` (column `u`) of the row-major `depth`, `+∞` where
+/// it has no reading (such a pixel neither shadows nor is shadowed).
 #[inline(always)]
-fn projector_columns(row: &[f32], fb: f32, cols: &mut [f32]) {
-    for (u, (c, &z)) in cols.iter_mut().zip(row).enumerate() {
-        *c = u as f32 - fb / z;
+fn projector_columns(depth: &[f32], w: usize, fb: f32, cols: &mut [f32]) {
+    for (row, cols) in depth.chunks_exact(w).zip(cols.chunks_exact_mut(w)) {
+        for (u, (c, &z)) in cols.iter_mut().zip(row).enumerate() {
+            *c = if z == f32::INFINITY { f32::INFINITY } else { u as f32 - fb / z };
+        }
+    }
+}
+
+/// The shadow scan of `K` rows of width `w` (`truth`, their projector columns `cols`, the
+/// output `noisy`), from the right, the rows interleaved.
+#[inline(always)]
+fn shadow_rows<const K: usize>(truth: &[f32], cols: &[f32], noisy: &mut [f32], w: usize) {
+    let (truth, cols, noisy) = (&truth[..K * w], &cols[..K * w], &mut noisy[..K * w]);
+    let mut min_col = [f32::INFINITY; K];
+    for u in (0..w).rev() {
+        for (r, m) in min_col.iter_mut().enumerate() {
+            let i = r * w + u;
+            let (z, c) = (truth[i], cols[i]);
+            noisy[i] = if z == f32::INFINITY || c < *m { z } else { f32::INFINITY };
+            *m = if c < *m { c } else { *m };
+        }
     }
 }
 
