@@ -285,10 +285,27 @@ fn speckle_filter(
     dims: (usize, usize, usize),
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
+    if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bw") {
+        // SAFETY: the CPU has AVX-512F and AVX-512BW (checked just above).
+        return unsafe { speckle_pass_avx512(p, src, dst, dims) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if crate::Kernel::Avx2.is_supported() {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
         return unsafe { speckle_pass_avx2(p, src, dst, dims) };
     }
+    speckle_pass(p, src, dst, dims)
+}
+
+/// [`speckle_pass`] compiled for AVX-512 (the same bits: comparisons and counts only).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+fn speckle_pass_avx512(
+    p: &SpeckleParams,
+    src: &[f32],
+    dst: &mut [f32],
+    dims: (usize, usize, usize),
+) -> usize {
     speckle_pass(p, src, dst, dims)
 }
 

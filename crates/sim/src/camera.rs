@@ -36,7 +36,7 @@ pub struct SimCamera {
     scratch: Vec<f32>,
     /// Standard normal samples drawn once (from the camera's noise seed); each pixel's noise
     /// picks one at random.
-    normals: Vec<f32>,
+    normals: Box<[f32; NORMALS]>,
 }
 
 /// Size of the table of normal samples (a power of two).
@@ -94,7 +94,7 @@ impl SimCamera {
             truth: vec![f32::INFINITY; n],
             noisy: vec![f32::INFINITY; n],
             scratch: vec![0.0; n],
-            normals: vec![0.0; NORMALS],
+            normals: vec![0.0; NORMALS].into_boxed_slice().try_into().expect("NORMALS values"),
         };
         sim.seed_noise(0);
         sim
@@ -105,7 +105,7 @@ impl SimCamera {
     /// per-frame random stream.
     pub fn seed_noise(&mut self, seed: u64) {
         let mut rng = Rng::new(seed);
-        for g in &mut self.normals {
+        for g in self.normals.iter_mut() {
             *g = rng.gaussian() as f32;
         }
     }
@@ -256,29 +256,21 @@ impl SimCamera {
         let w = intr.width as usize;
         let cols = &mut self.scratch[..];
         with_simd(|| projector_columns(&self.truth, w, fb, cols));
-        let block = w * SHADOW_ROWS;
-        let mut noisy = self.noisy.chunks_exact_mut(block);
-        let mut truth = self.truth.chunks_exact(block);
-        let mut cols = self.scratch.chunks_exact(block);
-        for ((n, t), c) in (&mut noisy).zip(&mut truth).zip(&mut cols) {
-            shadow_rows::<SHADOW_ROWS>(t, c, n, w);
-        }
-        let rows = noisy.into_remainder().chunks_exact_mut(w);
-        for ((n, t), c) in
-            rows.zip(truth.remainder().chunks_exact(w)).zip(cols.remainder().chunks_exact(w))
-        {
-            shadow_rows::<1>(t, c, n, w);
+        let rows = self.noisy.chunks_exact_mut(w).zip(self.truth.chunks_exact(w));
+        for ((noisy, truth), cols) in rows.zip(self.scratch.chunks_exact(w)) {
+            with_simd(|| shadow_row(truth, cols, noisy));
         }
     }
 
     /// Noise σ = k z² (normal samples from the camera's table, picked by 16 random bits of
     /// `rng` per pixel), disparity quantisation (disparity `f b / z` rounded to the step).
     fn defects(&mut self, rng: &mut Rng) {
-        let mask = NORMALS as u64 - 1;
+        // Scalar on purpose: a vector gather is slower here (microcoded on some CPUs).
         for chunk in self.scratch.chunks_mut(4) {
             let mut bits = rng.next_u64();
             for g in chunk {
-                *g = self.normals[(bits & mask) as usize];
+                // Any 16 bits index the table (no bounds check).
+                *g = self.normals[bits as u16 as usize];
                 bits >>= 16;
             }
         }
@@ -302,10 +294,6 @@ struct Defects {
     step: f32,
 }
 
-/// Rows of the shadow scan run side by side: each row's scan is a chain of minima, and
-/// independent chains keep the CPU busy (each row's result is that of its own scan).
-const SHADOW_ROWS: usize = 4;
-
 /// `cols[i] = u − f b / z` of each pixel `i` (column `u`) of the row-major `depth`, `+∞` where
 /// it has no reading (such a pixel neither shadows nor is shadowed).
 #[inline(always)]
@@ -317,18 +305,46 @@ fn projector_columns(depth: &[f32], w: usize, fb: f32, cols: &mut [f32]) {
     }
 }
 
-/// The shadow scan of `K` rows of width `w` (`truth`, their projector columns `cols`, the
-/// output `noisy`), from the right, the rows interleaved.
+/// Pixels of a row the shadow scan takes at once where it can.
+const SHADOW_CHUNK: usize = 16;
+
+/// The shadow scan of one row (`truth`, its projector columns `cols`, the output `noisy`),
+/// from the right, carrying `m`, the least column seen so far. A run of pixels whose columns
+/// rise strictly from left to right, the rightmost left of `m`, is all lit (each pixel's column
+/// is left of its right neighbour's, the new least), and a run without readings is unchanged:
+/// such runs of [`SHADOW_CHUNK`] pixels are copied whole after one vector test, the others
+/// scanned pixel by pixel. The result is the pixel-by-pixel scan's, bit for bit.
 #[inline(always)]
-fn shadow_rows<const K: usize>(truth: &[f32], cols: &[f32], noisy: &mut [f32], w: usize) {
-    let (truth, cols, noisy) = (&truth[..K * w], &cols[..K * w], &mut noisy[..K * w]);
-    let mut min_col = [f32::INFINITY; K];
-    for u in (0..w).rev() {
-        for (r, m) in min_col.iter_mut().enumerate() {
-            let i = r * w + u;
-            let (z, c) = (truth[i], cols[i]);
-            noisy[i] = if z == f32::INFINITY || c < *m { z } else { f32::INFINITY };
+fn shadow_row(truth: &[f32], cols: &[f32], noisy: &mut [f32]) {
+    let w = truth.len();
+    let (cols, noisy) = (&cols[..w], &mut noisy[..w]);
+    let mut m = f32::INFINITY;
+    let scan = |range: std::ops::Range<usize>, m: &mut f32, noisy: &mut [f32]| {
+        for u in range.rev() {
+            let (z, c) = (truth[u], cols[u]);
+            noisy[u] = if z == f32::INFINITY || c < *m { z } else { f32::INFINITY };
             *m = if c < *m { c } else { *m };
+        }
+    };
+    let whole = w - w % SHADOW_CHUNK;
+    scan(whole..w, &mut m, noisy);
+    for s in (0..whole).step_by(SHADOW_CHUNK).rev() {
+        let (t, c) = (&truth[s..s + SHADOW_CHUNK], &cols[s..s + SHADOW_CHUNK]);
+        let mut rising = c[SHADOW_CHUNK - 1] < m;
+        let mut empty = true;
+        for j in 0..SHADOW_CHUNK - 1 {
+            rising &= c[j] < c[j + 1];
+        }
+        for &z in t {
+            empty &= z == f32::INFINITY;
+        }
+        if rising {
+            noisy[s..s + SHADOW_CHUNK].copy_from_slice(t);
+            m = c[0];
+        } else if empty {
+            noisy[s..s + SHADOW_CHUNK].copy_from_slice(t);
+        } else {
+            scan(s..s + SHADOW_CHUNK, &mut m, noisy);
         }
     }
 }
@@ -349,21 +365,34 @@ fn apply_defects(pixels: &mut [f32], noise: &[f32], d: &Defects) {
     }
 }
 
-/// Runs `f` compiled for AVX2 and FMA where the CPU has them (the pixel loops then vectorise
-/// eight wide), as it is elsewhere. The result is the same either way (no fused operations
-/// are introduced: Rust does not contract `a * b + c`).
+/// Runs `f` compiled for AVX-512 (sixteen lanes) or AVX2 and FMA (eight) where the CPU has
+/// them, so the pixel loops vectorise, as they are elsewhere. The result is the same either
+/// way (no fused operations are introduced: Rust does not contract `a * b + c`).
 #[inline(always)]
 fn with_simd<R>(f: impl FnOnce() -> R) -> R {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        /// # Safety
-        /// The CPU must have AVX2 and FMA.
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn wide<R>(f: impl FnOnce() -> R) -> R {
-            f()
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            /// # Safety
+            /// The CPU must have AVX-512F.
+            #[target_feature(enable = "avx512f")]
+            unsafe fn widest<R>(f: impl FnOnce() -> R) -> R {
+                f()
+            }
+            // SAFETY: the feature was detected just above.
+            return unsafe { widest(f) };
         }
-        // SAFETY: both features were detected just above.
-        return unsafe { wide(f) };
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            /// # Safety
+            /// The CPU must have AVX2 and FMA.
+            #[target_feature(enable = "avx2,fma")]
+            unsafe fn wide<R>(f: impl FnOnce() -> R) -> R {
+                f()
+            }
+            // SAFETY: both features were detected just above.
+            return unsafe { wide(f) };
+        }
     }
     f()
 }
