@@ -414,6 +414,48 @@ mod tests {
         )
     }
 
+    /// The chunked shadow scan equals the plain right-to-left scan of every pixel, bit for bit,
+    /// on rows of smooth slopes, steps toward and away from the camera, runs without readings,
+    /// and a width that is not a multiple of the chunk.
+    #[test]
+    fn the_chunked_shadow_scan_is_the_pixel_scan() {
+        let fb = 525.0 * 0.075;
+        let mut rng = Rng::new(11);
+        let mut shadowed = 0;
+        for case in 0..400 {
+            let w = if case % 5 == 0 { 637 } else { 640 };
+            let mut z = 1.0 + rng.uniform() as f32 * 3.0;
+            let truth: Vec<f32> = (0..w)
+                .map(|_| {
+                    match (rng.uniform() * 100.0) as u32 {
+                        0 | 1 => z = 0.5 + rng.uniform() as f32 * 3.5,
+                        2 => return f32::INFINITY,
+                        _ => z += (rng.uniform() as f32 - 0.5) * 0.01,
+                    }
+                    if case % 7 == 0 && rng.uniform() < 0.3 { f32::INFINITY } else { z }
+                })
+                .collect();
+            let mut cols = vec![0.0; w];
+            projector_columns(&truth, w, fb, &mut cols);
+            let mut chunked = vec![f32::NAN; w];
+            shadow_row(&truth, &cols, &mut chunked);
+            // The scan as the shadow model states it.
+            let (mut plain, mut min_col) = (vec![f32::NAN; w], f32::INFINITY);
+            for u in (0..w).rev() {
+                let (z, c) = (truth[u], u as f32 - fb / truth[u]);
+                plain[u] = if z == f32::INFINITY || c < min_col { z } else { f32::INFINITY };
+                if z != f32::INFINITY && c < min_col {
+                    min_col = c;
+                }
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&chunked), bits(&plain), "case {case}");
+            shadowed +=
+                truth.iter().zip(&plain).filter(|(t, p)| t.is_finite() && !p.is_finite()).count();
+        }
+        assert!(shadowed > 1000, "{shadowed} pixels shadowed");
+    }
+
     #[test]
     fn a_wall_renders_at_its_depth_and_a_sphere_in_front_of_it() {
         let mut c = camera();
