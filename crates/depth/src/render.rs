@@ -59,7 +59,7 @@ struct RayCaster {
     qc: f64,
 }
 
-/// Side of the pixel blocks culled at once by [`for_each_hit`].
+/// Side of the pixel blocks culled at once by [`for_each_run`].
 const BLOCK: usize = 8;
 
 impl RayCaster {
@@ -185,9 +185,11 @@ fn render_into(
     data: &mut [f32],
     stride: usize,
 ) -> Result<(), DepthError> {
-    for_each_hit(camera, capsules, padding, stride, |idx, z_in, _| {
-        if z_in < data[idx] {
-            data[idx] = z_in;
+    for_each_run(camera, capsules, padding, stride, |start, z_in, _, hits| {
+        // Branch-free over the run, so it vectorises.
+        let out = &mut data[start..start + hits.len()];
+        for ((d, &z), &h) in out.iter_mut().zip(z_in).zip(hits) {
+            *d = if h && z < *d { z } else { *d };
         }
     })
 }
@@ -214,7 +216,27 @@ pub(crate) fn for_each_hit(
     capsules: &[Capsule],
     padding: f64,
     stride: usize,
-    hit: impl FnMut(usize, f32, f32),
+    mut hit: impl FnMut(usize, f32, f32),
+) -> Result<(), DepthError> {
+    for_each_run(camera, capsules, padding, stride, |start, z_in, z_out, hits| {
+        for (l, &h) in hits.iter().enumerate() {
+            if h {
+                hit(start + l, z_in[l], z_out[l]);
+            }
+        }
+    })
+}
+
+/// [`for_each_hit`] by runs of adjacent pixels of a row: `run(start, z_in, z_out, hits)` for
+/// the pixels `start ..` (buffer indices) of a run of at most eight in which some pixel's ray
+/// meets the capsule (`hits`), with every pixel's entry and exit depths (only those that hit
+/// mean anything). Each pixel that hits is in exactly one run per capsule.
+pub(crate) fn for_each_run(
+    camera: &Camera,
+    capsules: &[Capsule],
+    padding: f64,
+    stride: usize,
+    run: impl FnMut(usize, &[f32], &[f32], &[bool]),
 ) -> Result<(), DepthError> {
     if !(padding.is_finite() && padding >= 0.0) {
         return Err(DepthError::InvalidParameter {
@@ -229,16 +251,16 @@ pub(crate) fn for_each_hit(
     #[cfg(target_arch = "x86_64")]
     if crate::Kernel::Avx512.is_supported() {
         // SAFETY: the CPU has AVX-512F (checked just above).
-        unsafe { cast_avx512(camera, capsules, padding, stride, hit) };
+        unsafe { cast_avx512(camera, capsules, padding, stride, run) };
         return Ok(());
     }
     #[cfg(target_arch = "x86_64")]
     if crate::Kernel::Avx2.is_supported() {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        unsafe { cast_avx2(camera, capsules, padding, stride, hit) };
+        unsafe { cast_avx2(camera, capsules, padding, stride, run) };
         return Ok(());
     }
-    cast::<4>(camera, capsules, padding, stride, hit);
+    cast::<4>(camera, capsules, padding, stride, run);
     Ok(())
 }
 
@@ -251,9 +273,9 @@ fn cast_avx2(
     capsules: &[Capsule],
     padding: f64,
     stride: usize,
-    hit: impl FnMut(usize, f32, f32),
+    run: impl FnMut(usize, &[f32], &[f32], &[bool]),
 ) {
-    cast::<4>(camera, capsules, padding, stride, hit)
+    cast::<4>(camera, capsules, padding, stride, run)
 }
 
 /// [`cast`] eight pixels (a block's row) at a time, compiled for AVX-512F (the same bits).
@@ -264,19 +286,19 @@ fn cast_avx512(
     capsules: &[Capsule],
     padding: f64,
     stride: usize,
-    hit: impl FnMut(usize, f32, f32),
+    run: impl FnMut(usize, &[f32], &[f32], &[bool]),
 ) {
-    cast::<8>(camera, capsules, padding, stride, hit)
+    cast::<8>(camera, capsules, padding, stride, run)
 }
 
-/// The loop of [`for_each_hit`] over validated capsules, `L` pixels of a row at a time.
+/// The loop of [`for_each_run`] over validated capsules, `L` pixels of a row at a time.
 #[inline(always)]
 fn cast<const L: usize>(
     camera: &Camera,
     capsules: &[Capsule],
     padding: f64,
     stride: usize,
-    mut hit: impl FnMut(usize, f32, f32),
+    mut run: impl FnMut(usize, &[f32], &[f32], &[bool]),
 ) {
     let intr = *camera.intrinsics();
     let (inv_fx, inv_fy) = (1.0 / intr.fx, 1.0 / intr.fy);
@@ -307,10 +329,11 @@ fn cast<const L: usize>(
                     for u in (bu..=bu1).step_by(L) {
                         let xs: [f64; L] = std::array::from_fn(|l| kx((u + l) as f64));
                         let (z_in, z_out, hits) = caster.intervals(&xs, ky(v as f64));
-                        for l in 0..L.min(bu1 + 1 - u) {
-                            if hits[l] {
-                                hit(v * stride + u + l, z_in[l] as f32, z_out[l] as f32);
-                            }
+                        let n = L.min(bu1 + 1 - u);
+                        if hits[..n].iter().any(|&h| h) {
+                            let z_in: [f32; L] = std::array::from_fn(|l| z_in[l] as f32);
+                            let z_out: [f32; L] = std::array::from_fn(|l| z_out[l] as f32);
+                            run(v * stride + u, &z_in[..n], &z_out[..n], &hits[..n]);
                         }
                     }
                 }
@@ -394,7 +417,11 @@ mod tests {
         ];
         let collect = |variant: crate::Kernel| {
             let mut hits = Vec::new();
-            let f = |i: usize, a: f32, b: f32| hits.push((i, a.to_bits(), b.to_bits()));
+            let f = |start: usize, z_in: &[f32], z_out: &[f32], hit: &[bool]| {
+                for l in (0..hit.len()).filter(|&l| hit[l]) {
+                    hits.push((start + l, z_in[l].to_bits(), z_out[l].to_bits()));
+                }
+            };
             match variant {
                 // SAFETY: the callers below checked AVX2 and FMA.
                 crate::Kernel::Avx2 => unsafe { cast_avx2(&cam, &caps, 0.02, 640, f) },
