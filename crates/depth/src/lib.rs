@@ -19,6 +19,33 @@
 /// The linear-algebra crate of the API (re-exported so callers use the same version).
 pub use nalgebra;
 
+/// Two builds of one function body for the x86-64 SIMD extensions the crate dispatches to at
+/// run time: `$avx2` compiled for AVX2 and FMA, `$avx512` for AVX-512F, each with the given
+/// arguments and its own body (e.g. another lane count). Callers check the CPU first
+/// ([`Kernel::is_supported`]).
+macro_rules! simd_builds {
+    (
+        $(#[doc = $doc:literal])*
+        fn($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? {
+            avx2: $avx2:ident => $body2:expr,
+            avx512: $avx512:ident => $body512:expr $(,)?
+        }
+    ) => {
+        $(#[doc = $doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $body2
+        }
+        $(#[doc = $doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx512f")]
+        fn $avx512($($arg: $ty),*) $(-> $ret)? {
+            $body512
+        }
+    };
+}
+
 mod camera;
 mod distance;
 mod error;

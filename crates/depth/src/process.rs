@@ -285,8 +285,8 @@ fn speckle_filter(
     dims: (usize, usize, usize),
 ) -> usize {
     #[cfg(target_arch = "x86_64")]
-    if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512bw") {
-        // SAFETY: the CPU has AVX-512F and AVX-512BW (checked just above).
+    if crate::Kernel::Avx512.is_supported() {
+        // SAFETY: the CPU has AVX-512F (checked just above).
         return unsafe { speckle_pass_avx512(p, src, dst, dims) };
     }
     #[cfg(target_arch = "x86_64")]
@@ -297,28 +297,13 @@ fn speckle_filter(
     speckle_pass(p, src, dst, dims)
 }
 
-/// [`speckle_pass`] compiled for AVX-512 (the same bits: comparisons and counts only).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw")]
-fn speckle_pass_avx512(
-    p: &SpeckleParams,
-    src: &[f32],
-    dst: &mut [f32],
-    dims: (usize, usize, usize),
-) -> usize {
-    speckle_pass(p, src, dst, dims)
-}
-
-/// [`speckle_pass`] compiled for AVX2 (the same bits: comparisons and counts only).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn speckle_pass_avx2(
-    p: &SpeckleParams,
-    src: &[f32],
-    dst: &mut [f32],
-    dims: (usize, usize, usize),
-) -> usize {
-    speckle_pass(p, src, dst, dims)
+simd_builds! {
+    /// [`speckle_pass`] compiled for a SIMD extension (the same bits: comparisons and counts
+    /// only).
+    fn(p: &SpeckleParams, src: &[f32], dst: &mut [f32], dims: (usize, usize, usize)) -> usize {
+        avx2: speckle_pass_avx2 => speckle_pass(p, src, dst, dims),
+        avx512: speckle_pass_avx512 => speckle_pass(p, src, dst, dims),
+    }
 }
 
 /// Whether neighbour reading `n` agrees with depth `d` within `t`, as 0 or 1.

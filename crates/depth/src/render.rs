@@ -264,31 +264,20 @@ pub(crate) fn for_each_run(
     Ok(())
 }
 
-/// [`cast`] four pixels at a time, compiled for AVX2 (the same bits as the portable build:
-/// the same IEEE operations per pixel, none fused).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn cast_avx2(
-    camera: &Camera,
-    capsules: &[Capsule],
-    padding: f64,
-    stride: usize,
-    run: impl FnMut(usize, &[f32], &[f32], &[bool]),
-) {
-    cast::<4>(camera, capsules, padding, stride, run)
-}
-
-/// [`cast`] eight pixels (a block's row) at a time, compiled for AVX-512F (the same bits).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn cast_avx512(
-    camera: &Camera,
-    capsules: &[Capsule],
-    padding: f64,
-    stride: usize,
-    run: impl FnMut(usize, &[f32], &[f32], &[bool]),
-) {
-    cast::<8>(camera, capsules, padding, stride, run)
+simd_builds! {
+    /// [`cast`] compiled for a SIMD extension: a block's row of 8 pixels at a time on AVX-512, 4
+    /// on AVX2 (each pixel goes through the portable build's IEEE operations, none fused: the
+    /// same bits).
+    fn(
+        camera: &Camera,
+        capsules: &[Capsule],
+        padding: f64,
+        stride: usize,
+        run: impl FnMut(usize, &[f32], &[f32], &[bool]),
+    ) {
+        avx2: cast_avx2 => cast::<4>(camera, capsules, padding, stride, run),
+        avx512: cast_avx512 => cast::<8>(camera, capsules, padding, stride, run),
+    }
 }
 
 /// The loop of [`for_each_run`] over validated capsules, `L` pixels of a row at a time.
