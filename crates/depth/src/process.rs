@@ -26,6 +26,14 @@ pub struct SelfRemovalParams {
     /// and not in front of the removed reading by more than the margin (docs/depth.md,
     /// "Occlusion memory"; equations.md C9). Default 15 (0.5 s at 30 Hz).
     pub memory_frames: u32,
+    /// Static memory, frames of this camera (0: off; off too with `memory_frames = 0`). A
+    /// remembered reading that agrees, within `static_tolerance_m + 2 · noise_per_m2 · r²`,
+    /// with the pixel's reading `static_frames` to `2 · static_frames − 1` frames before it was
+    /// hidden was of a static body: it is kept without the `memory_frames` limit for as long as
+    /// self-removal goes on removing the pixel (docs/depth.md, "Static memory"). Default 15.
+    pub static_frames: u32,
+    /// Constant part of the static memory's agreement tolerance, metres. Default 0.01.
+    pub static_tolerance_m: f64,
 }
 
 impl Default for SelfRemovalParams {
@@ -36,6 +44,8 @@ impl Default for SelfRemovalParams {
             noise_per_m2: 0.0042,
             shadow_m: 0.05,
             memory_frames: 15,
+            static_frames: 15,
+            static_tolerance_m: 0.01,
         }
     }
 }
@@ -80,6 +90,7 @@ impl ProcessingParams {
             ("margin_m", s.margin_m),
             ("noise_per_m2", s.noise_per_m2),
             ("shadow_m", s.shadow_m),
+            ("static_tolerance_m", s.static_tolerance_m),
             ("tolerance_m", self.speckle.tolerance_m),
             ("tolerance_per_m2", self.speckle.tolerance_per_m2),
         ] {
@@ -134,6 +145,14 @@ pub struct FrameProcessor {
     seen: Vec<u32>,
     /// The number of the last frame in which self-removal removed the pixel.
     removed: Vec<u32>,
+    /// Per pixel, whether its memory is of a static body (kept without the age limit).
+    fixed: Vec<bool>,
+    /// Copies of `previous` taken every `static_frames` frames, the later one at frame
+    /// `snapshot_frame`: the earlier one is `static_frames` to `2 · static_frames − 1` frames
+    /// older than any frame since.
+    snapshot: Vec<f32>,
+    earlier_snapshot: Vec<f32>,
+    snapshot_frame: u32,
     /// The number of the frame being processed (the first is 1).
     frame: u32,
 }
@@ -150,6 +169,10 @@ impl FrameProcessor {
             memory: vec![NO_READING; len],
             seen: vec![0; len],
             removed: vec![0; len],
+            fixed: vec![false; len],
+            snapshot: vec![NO_READING; len],
+            earlier_snapshot: vec![NO_READING; len],
+            snapshot_frame: 0,
             frame: 0,
         }
     }
@@ -198,6 +221,12 @@ impl FrameProcessor {
             Ok::<_, DepthError>(())
         })?;
         self.previous_speckle = speckle.copied();
+        let every = params.self_removal.static_frames;
+        if every > 0 && self.frame.wrapping_sub(self.snapshot_frame) >= every {
+            std::mem::swap(&mut self.snapshot, &mut self.earlier_snapshot);
+            self.snapshot.copy_from_slice(&self.previous);
+            self.snapshot_frame = self.frame;
+        }
         Ok(stats)
     }
 
@@ -212,6 +241,8 @@ impl FrameProcessor {
     /// removed reading `d`: what was there is hidden behind or inside the padded link, or lies
     /// within the sensor's noise of it. An `r` farther in front would be seen now: it has gone.
     /// A restored reading tested again by another capsule is restored again (`r ≥ r − m`).
+    /// Static memory: an `r` that agrees with the earlier snapshot's reading at the pixel has
+    /// no age limit.
     fn remove_robot(
         &mut self,
         camera: &Camera,
@@ -224,7 +255,9 @@ impl FrameProcessor {
         let (frame, hold) = (self.frame, p.memory_frames);
         let (previous, speckle) = (self.previous.as_slice(), self.previous_speckle.as_ref());
         let (memory, seen) = (&mut self.memory, &mut self.seen);
-        let removed_at = &mut self.removed;
+        let (removed_at, fixed) = (&mut self.removed, &mut self.fixed);
+        let earlier = (p.static_frames > 0 && hold > 0).then_some(self.earlier_snapshot.as_slice());
+        let static_tolerance = p.static_tolerance_m as f32;
         self.virtual_depth.modify_unbounded(|virt| {
             virt.fill(NO_READING);
             let (mut removed, mut restored) = (0, 0);
@@ -236,12 +269,16 @@ impl FrameProcessor {
                     let first = removed_at[idx] != frame;
                     if first && removed_at[idx] != frame.wrapping_sub(1) {
                         // Left by the frame before: that frame's reading is the memory.
-                        memory[idx] = remembered(previous, speckle, dims, idx);
+                        let r = remembered(previous, speckle, dims, idx);
+                        memory[idx] = r;
                         seen[idx] = frame.wrapping_sub(1);
+                        fixed[idx] = earlier.is_some_and(|e| {
+                            (r - e[idx]).abs() <= static_tolerance + 2.0 * noise * r * r
+                        });
                     }
                     removed_at[idx] = frame;
                     let r = memory[idx];
-                    let fresh = frame.wrapping_sub(seen[idx]) <= hold;
+                    let fresh = fixed[idx] || frame.wrapping_sub(seen[idx]) <= hold;
                     let keep = fresh && r.is_finite() && r >= d - (margin + noise * d * d);
                     real[idx] = if keep { r } else { NO_READING };
                     if first && keep {

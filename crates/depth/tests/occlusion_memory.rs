@@ -156,3 +156,82 @@ fn the_robots_own_pixels_never_come_back() {
     }
     assert!(restored > 0, "the wall behind the link is remembered");
 }
+
+/// Processing with the static memory set to `static_frames` (the rest default).
+fn static_params(static_frames: u32) -> ProcessingParams {
+    ProcessingParams {
+        self_removal: SelfRemovalParams { static_frames, ..Default::default() },
+        ..Default::default()
+    }
+}
+
+/// Runs `seen` frames of the link at `before` with the ball at `ball_at(k)`, then 120 frames
+/// of the link parked in front of the ball's last place, the ball still there; returns, per
+/// hidden frame, how many of the ball's pixels and of the wall's pixels (those that never
+/// showed the ball) the link hides got their reading back.
+fn hide(
+    p: &ProcessingParams,
+    seen: usize,
+    ball_at: impl Fn(usize) -> Capsule,
+) -> Vec<(usize, usize)> {
+    let cam = Camera::kinect_v1();
+    let (before, after) = (link(-0.5), link(0.0));
+    let mut proc = FrameProcessor::new(&cam);
+    let i = *cam.intrinsics();
+    let mut wall_px: Vec<_> =
+        (0..i.height).flat_map(|v| (0..i.width).map(move |u| (u, v, 3.9f32))).collect();
+    for k in 0..seen {
+        let mut frame = observe(&cam, &[before, ball_at(k)]);
+        // The wall's pixels: those that showed the wall in every frame.
+        let scene = observe(&cam, &[ball_at(k)]);
+        wall_px.retain(|(u, v, d)| scene.get(*u, *v) == Some(*d));
+        proc.process(&cam, p, &[before], &mut frame).unwrap();
+    }
+    let ball_px = pixels_of(&cam, ball_at(seen - 1));
+    let ball = ball_at(seen - 1);
+    (0..120)
+        .map(|_| {
+            let raw = observe(&cam, &[after, ball]);
+            let mut frame = raw.clone();
+            proc.process(&cam, p, &[after], &mut frame).unwrap();
+            // Pixels where the link hides the reading, and of them those given it back.
+            let kept = |px: &[(u32, u32, f32)]| {
+                let hidden = px.iter().filter(|(u, v, d)| raw.get(*u, *v) != Some(*d));
+                hidden.filter(|(u, v, d)| frame.get(*u, *v) == Some(*d)).count()
+            };
+            (kept(&ball_px), kept(&wall_px))
+        })
+        .collect()
+}
+
+/// A ball that stood still for a second, then hidden behind the parked link for 4 s: with the
+/// static memory (the default) every one of its pixels under the padded link keeps its reading
+/// in all 120 hidden frames, and so does the wall; without it (0) both are forgotten after
+/// `memory_frames` frames.
+#[test]
+fn a_static_body_is_kept_while_it_stays_hidden() {
+    let ball = Capsule::sphere(Vector3::new(-0.1, 0.0, 1.62), 0.05);
+    let memory = SelfRemovalParams::default().memory_frames as usize;
+    let kept = hide(&ProcessingParams::default(), 31, |_| ball);
+    let (ball_px, wall_px) = kept[0];
+    assert!(ball_px > 50 && wall_px > 500, "{ball_px} ball and {wall_px} wall pixels hidden");
+    assert!(kept.iter().all(|&k| k == (ball_px, wall_px)), "{kept:?}");
+    let without = hide(&static_params(0), 31, |_| ball);
+    assert!(without[..memory].iter().all(|&k| k == (ball_px, wall_px)), "{without:?}");
+    assert!(without[memory..].iter().all(|&k| k == (0, 0)), "{without:?}");
+}
+
+/// A ball coming toward the camera at 0.21 m/s until the link hides it: it is forgotten after
+/// `memory_frames` frames as before (what moved may have gone on moving), while the wall
+/// under the link, static, is kept.
+#[test]
+fn a_moving_body_is_forgotten_after_memory_frames() {
+    let memory = SelfRemovalParams::default().memory_frames as usize;
+    let ball_at =
+        |k: usize| Capsule::sphere(Vector3::new(-0.1, 0.0, 1.62 + 0.007 * (39 - k) as f64), 0.05);
+    let kept = hide(&ProcessingParams::default(), 40, ball_at);
+    let (ball_px, wall_px) = kept[0];
+    assert!(ball_px > 50 && wall_px > 500, "{ball_px} ball and {wall_px} wall pixels hidden");
+    assert!(kept[..memory].iter().all(|&k| k == (ball_px, wall_px)), "{kept:?}");
+    assert!(kept[memory..].iter().all(|&k| k == (0, wall_px)), "{kept:?}");
+}
