@@ -144,6 +144,16 @@ fn default_2026_e000509() {
     check("default-2026-e000509");
 }
 
+/// Found by the 1000-episode campaign of seed 2026 (docs/validation.md, "Figures"): the
+/// LWR4's link 4 presses into the episode's static capsule from 8.49 s to 26.0 s, down to
+/// −32 mm, the nearest body perceived 5.0 cm away at the onset; 1010 cycles before the static
+/// memory, 1720 with it. Not understood yet.
+#[test]
+#[ignore = "open: a static capsule at link 4, perceived 5 cm away at the onset (docs/validation.md, Findings)"]
+fn default_2026_e000013() {
+    check("default-2026-e000013");
+}
+
 /// Found by the 1000-episode campaign of seed 2026 on the code with the occlusion memory
 /// (docs/validation.md, "What the occlusion memory did at this scale"): the LWR4's link 5
 /// struck the episode's static sphere, once at 257 mm/s while moving away from the operator's
