@@ -221,14 +221,16 @@ fn a_static_body_is_kept_while_it_stays_hidden() {
     assert!(without[memory..].iter().all(|&k| k == (0, 0)), "{without:?}");
 }
 
-/// A ball coming toward the camera at 0.21 m/s until the link hides it: it is forgotten after
-/// `memory_frames` frames as before (what moved may have gone on moving), while the wall
-/// under the link, static, is kept.
+/// A ball coming toward the camera at 0.06 m/s (2 mm a frame) until the link hides it: it is
+/// forgotten after `memory_frames` frames as before (what moved may have gone on moving),
+/// while the wall under the link, static, is kept. Slow enough that its reading agrees with
+/// the one 10 frames before (the later copy), not with the one 25 frames before (the earlier
+/// copy, the one the static test compares with).
 #[test]
 fn a_moving_body_is_forgotten_after_memory_frames() {
     let memory = SelfRemovalParams::default().memory_frames as usize;
     let ball_at =
-        |k: usize| Capsule::sphere(Vector3::new(-0.1, 0.0, 1.62 + 0.007 * (39 - k) as f64), 0.05);
+        |k: usize| Capsule::sphere(Vector3::new(-0.1, 0.0, 1.62 + 0.002 * (39 - k) as f64), 0.05);
     let kept = hide(&ProcessingParams::default(), 40, ball_at);
     let (ball_px, wall_px) = kept[0];
     assert!(ball_px > 50 && wall_px > 500, "{ball_px} ball and {wall_px} wall pixels hidden");

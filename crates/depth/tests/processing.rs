@@ -327,6 +327,11 @@ fn processing_rejects_bad_input() {
     let mut bad = ok;
     bad.self_removal.padding_m = f64::NAN;
     assert!(proc.process(&cam, &bad, &[], &mut frame).is_err());
+    for tolerance in [f64::NAN, -0.01, f64::INFINITY] {
+        let mut bad = ok;
+        bad.self_removal.static_tolerance_m = tolerance;
+        assert!(proc.process(&cam, &bad, &[], &mut frame).is_err(), "{tolerance}");
+    }
     let mut bad = ok;
     bad.speckle.min_support = 9;
     assert!(proc.process(&cam, &bad, &[], &mut frame).is_err());
